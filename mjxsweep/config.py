@@ -1,0 +1,202 @@
+"""Sweep configuration: one frozen dataclass, loaded from defaults, a TOML file and CLI flags, validated on the host.
+
+Every check runs before anything is compiled, and a failure is one `ConfigError` naming the field,
+the value and the allowed range (the CLI prints it as one line and exits with status 2).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import math
+import tomllib
+from pathlib import Path
+from typing import Any
+
+K_TOTAL_PAPER = 4680.0 * 0.0189**2  # Nm/rad: a 4680 N/m spring on a 0.0189 m pulley
+
+
+class ConfigError(ValueError):
+    """Bad user input; the message names the field, the value and what is allowed."""
+
+
+def _paper_lam() -> tuple[float, ...]:
+    return tuple(round(0.05 * i, 10) for i in range(21))
+
+
+def _paper_delay_ms() -> tuple[float, ...]:
+    return tuple(5.0 * i for i in range(15))
+
+
+@dataclasses.dataclass(frozen=True)
+class SweepConfig:
+    """Everything a leg sweep depends on. Axes are tuples; units are in the field names.
+
+    The default is the paper's single-leg grid: 21 λ × 15 delays × 5 frequencies × 3 duty cycles = 4725.
+    """
+
+    lam: tuple[float, ...] = dataclasses.field(default_factory=_paper_lam)
+    delay_ms: tuple[float, ...] = dataclasses.field(default_factory=_paper_delay_ms)
+    freq_hz: tuple[float, ...] = (20.0, 50.0, 100.0, 250.0, 1000.0)
+    duty: tuple[float, ...] = (0.25, 0.5, 1.0)
+    duration_s: float = 2.0  # simulated time after release
+    timestep_s: float = 0.001  # physics step; delays and control periods are rounded to whole steps
+    min_on_ms: float = 1.0  # shortest motor window: a = max(min_on, duty / f)
+    k_total: float = K_TOTAL_PAPER  # Nm/rad, passive + active knee stiffness
+    knee_rest_deg: float = 20.7  # spring rest angle q_d (knee flexion), calibrated by `mjxsweep calibrate`
+    drop_height_m: float = 0.425  # hip height at release
+    torque_limit_nm: float = 2.7  # motor torque bound at the joint (Solo: 9:1 belt, 0.025 Nm/A, 12 A)
+    settle_band: float = 0.02  # half-width of the settling band, fraction of (drop height - reference final height)
+    max_settling_s: float = 0.7  # viable only if settled by then
+    min_final_height_m: float = 0.3  # viable only if the final hip height is at least this
+    final_window_s: float = 0.2  # the final hip height is the mean over this last window
+    chunk: int = 0  # configurations per device call; 0 = automatic
+    model: str = ""  # MJCF path; "" = the shipped leg
+
+    @property
+    def grid_shape(self) -> tuple[int, int, int, int]:
+        return (len(self.lam), len(self.delay_ms), len(self.freq_hz), len(self.duty))
+
+    @property
+    def n_configs(self) -> int:
+        return math.prod(self.grid_shape)
+
+    @property
+    def n_steps(self) -> int:
+        return int(round(self.duration_s / self.timestep_s))
+
+    def to_dict(self) -> dict[str, Any]:
+        return {f.name: (list(v) if isinstance(v := getattr(self, f.name), tuple) else v) for f in dataclasses.fields(self)}
+
+
+AXES = ("lam", "delay_ms", "freq_hz", "duty")
+FIELDS = {f.name: f for f in dataclasses.fields(SweepConfig)}
+
+
+def _range_error(name: str, value: Any, allowed: str) -> ConfigError:
+    return ConfigError(f"{name}: {value!r} is out of range; allowed: {allowed}")
+
+
+def _check_axis(name: str, values: tuple[float, ...], lo: float, hi: float, *, lo_open=False, allowed: str) -> None:
+    if len(values) == 0:
+        raise ConfigError(f"{name}: the axis is empty; give at least one value ({allowed})")
+    for v in values:
+        bad = not math.isfinite(v) or v > hi or (v <= lo if lo_open else v < lo)
+        if bad:
+            raise _range_error(name, v, allowed)
+    if len(set(values)) != len(values):
+        raise ConfigError(f"{name}: values must be distinct, got {list(values)}")
+
+
+def validate(config: SweepConfig) -> SweepConfig:
+    """Raise ConfigError for the first invalid field; return the config unchanged otherwise."""
+    dt = config.timestep_s
+    if not (math.isfinite(dt) and 1e-5 <= dt <= 0.01):
+        raise _range_error("timestep_s", dt, "1e-5 .. 0.01 s")
+    _check_axis("lam", config.lam, 0.0, 1.0, allowed="0 <= lam <= 1")
+    _check_axis("delay_ms", config.delay_ms, 0.0, 1000.0, allowed="0 <= delay_ms <= 1000 ms, finite")
+    _check_axis("freq_hz", config.freq_hz, 0.0, 1.0 / dt, lo_open=True,
+                allowed=f"0 < freq_hz <= {1.0 / dt:g} Hz (the physics rate, 1/timestep_s)")
+    _check_axis("duty", config.duty, 0.0, 1.0, lo_open=True, allowed="0 < duty <= 1 (a fraction, 0.25 not 25)")
+    scalars = {
+        "duration_s": (0.1, 600.0, "0.1 .. 600 s"),
+        "min_on_ms": (0.0, 1000.0, "0 .. 1000 ms"),
+        "k_total": (0.0, 1e4, "0 .. 1e4 Nm/rad"),
+        "knee_rest_deg": (0.0, 140.0, "0 .. 140 degrees of knee flexion"),
+        "drop_height_m": (0.05, 10.0, "0.05 .. 10 m"),
+        "torque_limit_nm": (0.0, 1e4, "0 .. 1e4 Nm (use a large value for no bound)"),
+        "settle_band": (0.0, 1.0, "0 < settle_band <= 1"),
+        "max_settling_s": (0.0, 600.0, "0 .. 600 s"),
+        "min_final_height_m": (-10.0, 10.0, "-10 .. 10 m"),
+        "final_window_s": (0.0, 600.0, "0 < final_window_s < duration_s"),
+    }
+    for name, (lo, hi, allowed) in scalars.items():
+        v = getattr(config, name)
+        if not (isinstance(v, (int, float)) and math.isfinite(v) and lo <= v <= hi):
+            raise _range_error(name, v, allowed)
+    if not 0 < config.final_window_s < config.duration_s:
+        raise _range_error("final_window_s", config.final_window_s, f"0 < final_window_s < duration_s ({config.duration_s} s)")
+    if config.settle_band <= 0:
+        raise _range_error("settle_band", config.settle_band, "0 < settle_band <= 1")
+    if max(config.delay_ms) / 1e3 >= config.duration_s:
+        raise _range_error("delay_ms", max(config.delay_ms), f"delays shorter than duration_s ({config.duration_s} s)")
+    if not (isinstance(config.chunk, int) and 0 <= config.chunk <= 10**8):
+        raise _range_error("chunk", config.chunk, "0 (automatic) or 1 .. 1e8 configurations")
+    if config.model and not Path(config.model).is_file():
+        raise ConfigError(f"model: file {config.model!r} does not exist")
+    return config
+
+
+def _coerce(name: str, value: Any) -> Any:
+    """Convert a TOML/CLI value to the field's type, or raise a ConfigError naming the field."""
+    default = FIELDS[name].default
+    if name in AXES:
+        seq = value if isinstance(value, (list, tuple)) else [value]
+        try:
+            return tuple(float(v) for v in seq)
+        except (TypeError, ValueError):
+            raise ConfigError(f"{name}: expected a list of numbers, got {value!r}") from None
+    if isinstance(default, str):
+        if not isinstance(value, str):
+            raise ConfigError(f"{name}: expected a string, got {value!r}")
+        return value
+    if isinstance(default, int) and not isinstance(default, bool):
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ConfigError(f"{name}: expected an integer, got {value!r}")
+        return value
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ConfigError(f"{name}: expected a number, got {value!r}")
+    return float(value)
+
+
+def unknown_key_error(key: str, known: list[str] | None = None) -> ConfigError:
+    known = known if known is not None else list(FIELDS)
+    hint = difflib.get_close_matches(key, known, n=1)
+    return ConfigError(f"{key}: unknown key" + (f"; did you mean {hint[0]!r}?" if hint else f"; known keys: {', '.join(known)}"))
+
+
+def make_config(overrides: dict[str, Any] | None = None, base: SweepConfig | None = None) -> SweepConfig:
+    """A validated config: `base` (default: the paper's) with `overrides` applied (unknown keys rejected)."""
+    values = {}
+    for key, value in (overrides or {}).items():
+        if key not in FIELDS:
+            raise unknown_key_error(key)
+        values[key] = _coerce(key, value)
+    return validate(dataclasses.replace(base or SweepConfig(), **values))
+
+
+def load_toml(path: str | Path) -> dict[str, Any]:
+    """Read a TOML config file into a dict of overrides (validated later by make_config)."""
+    path = Path(path)
+    try:
+        with path.open("rb") as fh:
+            data = tomllib.load(fh)
+    except FileNotFoundError:
+        raise ConfigError(f"config: file {str(path)!r} does not exist") from None
+    except tomllib.TOMLDecodeError as err:
+        raise ConfigError(f"config: {path} is not valid TOML: {err}") from None
+    if "sweep" in data and isinstance(data["sweep"], dict):  # allow a [sweep] table as well as top-level keys
+        data = {**{k: v for k, v in data.items() if k != "sweep"}, **data["sweep"]}
+    if "model" in data and data["model"] and not Path(data["model"]).is_absolute():
+        data["model"] = str((path.parent / data["model"]).resolve())
+    return data
+
+
+def parse_spec(name: str, text: str) -> tuple[float, ...]:
+    """Parse an axis given on the command line: `0,0.5,1` or `start:stop:step` (stop included when on the grid)."""
+    text = text.strip()
+    try:
+        if ":" in text:
+            parts = [float(p) for p in text.split(":")]
+            if len(parts) != 3:
+                raise ValueError
+            start, stop, step = parts
+            if not step > 0 or stop < start:
+                raise ConfigError(f"{name}: range {text!r} needs step > 0 and stop >= start")
+            n = int(math.floor((stop - start) / step + 1e-9)) + 1
+            if n > 10**7:
+                raise ConfigError(f"{name}: range {text!r} has {n} values (at most 1e7)")
+            return tuple(round(start + i * step, 12) for i in range(n))
+        return tuple(float(p) for p in text.split(",") if p.strip())
+    except ValueError:
+        raise ConfigError(f"{name}: cannot parse {text!r}; use a comma list (0,0.5,1) or start:stop:step") from None

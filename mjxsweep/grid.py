@@ -1,0 +1,92 @@
+"""Grid axes -> a flat batch of per-configuration parameters, with delays and periods in whole physics steps.
+
+Flat index order is C order over (lam, delay, freq, duty), so `flat.reshape(config.grid_shape)` restores the axes.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import warnings
+
+import numpy as np
+
+from .config import SweepConfig
+
+
+def _steps(seconds: np.ndarray, dt: float) -> np.ndarray:
+    return np.floor(np.asarray(seconds) / dt + 0.5).astype(np.int32)
+
+
+def period_steps(freq_hz: np.ndarray, dt: float) -> np.ndarray:
+    """Control period (whole physics steps) of each frequency; warns once per frequency that had to be rounded."""
+    freq_hz = np.asarray(freq_hz, dtype=float)
+    steps = np.maximum(_steps(1.0 / freq_hz, dt), 1)
+    for f, n in zip(freq_hz.ravel(), steps.ravel()):
+        if not math.isclose(n * dt, 1.0 / f, rel_tol=1e-9, abs_tol=1e-12):
+            warnings.warn(f"freq_hz: {f:g} Hz has a period of {1e3 / f:g} ms, not a whole number of "
+                          f"{dt * 1e3:g} ms physics steps; rounded to {n} steps = {1.0 / (n * dt):g} Hz", stacklevel=2)
+    return steps
+
+
+def delay_steps(delay_s: np.ndarray, dt: float) -> np.ndarray:
+    """Delays rounded to whole physics steps; warns once per delay that had to be rounded."""
+    delay_s = np.asarray(delay_s, dtype=float)
+    steps = _steps(delay_s, dt)
+    for d, n in zip(delay_s.ravel(), steps.ravel()):
+        if not math.isclose(n * dt, d, rel_tol=1e-9, abs_tol=1e-12):
+            warnings.warn(f"delay_ms: {d * 1e3:g} ms is not a whole number of {dt * 1e3:g} ms physics steps; "
+                          f"rounded to {n} steps = {n * dt * 1e3:g} ms", stacklevel=2)
+    return steps
+
+
+def on_steps(period: np.ndarray, duty: np.ndarray, min_on_s: float, dt: float) -> np.ndarray:
+    """Motor window a = max(min_on, duty/f) in whole steps, never longer than the period."""
+    on = np.maximum(_steps(min_on_s, dt), _steps(np.asarray(duty) * np.asarray(period) * dt, dt))
+    return np.clip(on, 1, period).astype(np.int32)
+
+
+@dataclasses.dataclass(frozen=True)
+class FlatGrid:
+    """Per-configuration parameters of the whole grid, each of shape (n_configs,), C order over the axes."""
+
+    lam: np.ndarray  # (n,) passive fraction
+    delay_steps: np.ndarray  # (n,) int32
+    period_steps: np.ndarray  # (n,) int32
+    on_steps: np.ndarray  # (n,) int32
+
+    @property
+    def size(self) -> int:
+        return int(self.lam.shape[0])
+
+    @property
+    def history_len(self) -> int:
+        """Ring-buffer length that covers the longest delay plus the longest hold (static)."""
+        return int(self.delay_steps.max() + self.period_steps.max() + 1)
+
+
+def flat_grid(config: SweepConfig) -> FlatGrid:
+    """Expand the four axes into flat arrays (C order over lam, delay, freq, duty)."""
+    dt = config.timestep_s
+    period = period_steps(np.array(config.freq_hz), dt)
+    delay = delay_steps(np.array(config.delay_ms) * 1e-3, dt)
+    lam, dly, per, duty = np.meshgrid(np.array(config.lam), delay, period, np.array(config.duty), indexing="ij")
+    return FlatGrid(
+        lam=lam.ravel().astype(np.float32),
+        delay_steps=dly.ravel().astype(np.int32),
+        period_steps=per.ravel().astype(np.int32),
+        on_steps=on_steps(per.ravel(), duty.ravel(), config.min_on_ms * 1e-3, dt),
+    )
+
+
+def axis_values(config: SweepConfig) -> dict[str, np.ndarray]:
+    """The axis coordinates as stored (delays in seconds after rounding to physics steps, frequencies after rounding)."""
+    dt = config.timestep_s
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # already warned in flat_grid
+        return {
+            "lam": np.array(config.lam, dtype=np.float64),
+            "delay_s": delay_steps(np.array(config.delay_ms) * 1e-3, dt) * dt,
+            "freq_hz": 1.0 / (period_steps(np.array(config.freq_hz), dt) * dt),
+            "duty": np.array(config.duty, dtype=np.float64),
+        }

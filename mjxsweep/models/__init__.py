@@ -1,0 +1,1 @@
+"""MJCF models shipped with mjxsweep (data files; see mjxsweep.model for loading)."""

@@ -1,0 +1,83 @@
+"""ONE drop-landing run of the leg on MJX: `lax.scan` over physics steps, metrics reduced on the device.
+
+`rollout` is written for a single configuration; the sweep adds the batch axis once with `jax.vmap`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+from mujoco import mjx
+
+from .controller import ControlParams, controller_init, controller_step
+from .metrics import Accumulators, Criteria, accumulate, accumulators_init, summarize
+from .model import LegLayout
+
+# A run is frozen (and flagged diverged) once a state is non-finite or a speed exceeds this (m/s or rad/s).
+MAX_SPEED = 1e3
+
+
+class LegParams(NamedTuple):
+    """Per-configuration parameters of one leg run (traced scalars; batched by vmap)."""
+
+    k_passive: jax.Array  # Nm/rad, λ·K_total, the undelayed spring
+    control: ControlParams  # the delayed active spring
+
+
+@dataclasses.dataclass(frozen=True)
+class RunSpec:
+    """Static settings of a run: shapes and step counts. Changing one recompiles."""
+
+    layout: LegLayout
+    n_steps: int
+    history_len: int
+    final_steps: int
+    dt: float
+    traj_stride: int = 10  # decimation of returned hip trajectories (steps)
+
+
+class RunOutput(NamedTuple):
+    heights: jax.Array  # (n_steps,) hip height at t_j = (j+1)·dt (m)
+    acc: Accumulators  # running reductions over the run
+
+
+def rollout(model: mjx.Model, data0: mjx.Data, params: LegParams, spec: RunSpec) -> RunOutput:
+    """Drop the leg from `data0`; return its hip-height trajectory and accumulators (see `run_metrics`)."""
+    lay = spec.layout
+    q_ref = params.control.q_ref
+
+    def physics_step(carry, _):
+        data, ctrl, acc = carry
+        q = data.qpos[lay.knee_qpos]
+        with jax.named_scope("controller"):
+            ctrl, motor = controller_step(params.control, ctrl, q)
+        spring = -params.k_passive * (q - q_ref)
+        applied = data.qfrc_applied.at[lay.knee_dof].set(spring + motor.torque)
+        with jax.named_scope("physics"):
+            stepped = mjx.step(model, data.replace(qfrc_applied=applied))
+        ok = (jnp.all(jnp.isfinite(stepped.qpos)) & jnp.all(jnp.isfinite(stepped.qvel))
+              & jnp.all(jnp.abs(stepped.qvel) < MAX_SPEED))
+        frozen = (acc.diverged_step >= 0) | ~ok
+        # Freeze a diverged run at its last finite state, so NaNs never reach its metrics or the solver.
+        data = jax.tree_util.tree_map(lambda old, new: jnp.where(frozen, old, new), data, stepped)
+        height = data.qpos[lay.rail_qpos]
+        with jax.named_scope("metrics"):
+            acc = accumulate(acc, height=height, grf=data.qfrc_constraint[lay.rail_dof], torque=motor.torque,
+                             knee_vel=data.qvel[lay.knee_dof], active=motor.active, saturated=motor.saturated,
+                             dt=spec.dt)
+            acc = acc._replace(diverged_step=jnp.where((acc.diverged_step < 0) & ~ok, ctrl.step, acc.diverged_step))
+        return (data, ctrl, acc), height
+
+    ctrl0 = controller_init(spec.history_len, data0.qpos[lay.knee_qpos])
+    acc0: Accumulators = accumulators_init(data0.qpos[lay.rail_qpos])
+    (_, _, acc), heights = jax.lax.scan(physics_step, (data0, ctrl0, acc0), None, length=spec.n_steps)
+    return RunOutput(heights=heights, acc=acc)
+
+
+def run_metrics(out: RunOutput, criteria: Criteria, spec: RunSpec) -> dict[str, jax.Array]:
+    """The metrics (metrics.METRICS) of one run against the verdict criteria."""
+    return summarize(out.heights, out.acc, criteria, dt=spec.dt, final_steps=spec.final_steps,
+                     leg_length=spec.layout.leg_length_m, foot_radius=spec.layout.foot_radius_m)

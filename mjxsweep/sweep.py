@@ -1,0 +1,276 @@
+"""The sweep: chunk plan, one jit(vmap(rollout)) per chunk size, the λ = 1 reference, results per chunk.
+
+The λ = 1 reference run rides along as row 0 of the first chunk, so it costs no extra compile: each chunk
+is simulated first (hip trajectories stay on the device), then summarised against the reference.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import math
+import time
+from typing import Callable, Iterator
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+from mujoco import mjx
+
+from .config import SweepConfig
+from .controller import ControlParams
+from .grid import FlatGrid, flat_grid
+from .metrics import METRICS, Criteria
+from .model import LegLayout, initial_qpos, leg_layout, load_model
+from .rollout import LegParams, RunOutput, RunSpec, rollout, run_metrics
+
+MAX_TRAJ_PER_CHUNK = 64  # static number of trajectory rows a chunk can return
+CPU_MAX_CHUNK = 8192
+GPU_MAX_CHUNK = 262_144
+
+
+@dataclasses.dataclass(frozen=True)
+class Simulator:
+    """Host-side preparation of one model for a given config: the MJX model, release state and static spec."""
+
+    mj_model: mujoco.MjModel
+    model: mjx.Model
+    data0: mjx.Data
+    layout: LegLayout
+    spec: RunSpec
+
+
+def prepare(config: SweepConfig, history_len: int, device: jax.Device | None = None) -> Simulator:
+    """Load and place the model; the release pose has the knee at the spring's rest angle."""
+    mj_model = load_model(config.model or None, timestep_s=config.timestep_s)
+    layout = leg_layout(mj_model)
+    mj_data = mujoco.MjData(mj_model)
+    mj_data.qpos[:] = initial_qpos(mj_model, layout, config.drop_height_m, math.radians(config.knee_rest_deg))
+    mujoco.mj_forward(mj_model, mj_data)
+    model = mjx.put_model(mj_model, device=device)
+    data0 = mjx.put_data(mj_model, mj_data, device=device)
+    spec = RunSpec(layout=layout, n_steps=config.n_steps, history_len=history_len,
+                   final_steps=max(1, int(round(config.final_window_s / config.timestep_s))), dt=config.timestep_s)
+    return Simulator(mj_model=mj_model, model=model, data0=data0, layout=layout, spec=spec)
+
+
+def leg_params(config: SweepConfig, lam: np.ndarray, delay: np.ndarray, period: np.ndarray, on: np.ndarray) -> LegParams:
+    """Per-configuration parameters (arrays of shape (batch,)) for the traced rollout."""
+    lam = np.asarray(lam, np.float32)
+    f32 = lambda x: jnp.asarray(np.broadcast_to(np.float32(x), lam.shape))
+    return LegParams(
+        k_passive=jnp.asarray(lam * np.float32(config.k_total)),
+        control=ControlParams(k_active=jnp.asarray((1.0 - lam) * np.float32(config.k_total)),
+                              q_ref=f32(math.radians(config.knee_rest_deg)),
+                              delay_steps=jnp.asarray(delay, jnp.int32), period_steps=jnp.asarray(period, jnp.int32),
+                              on_steps=jnp.asarray(on, jnp.int32), torque_limit=f32(config.torque_limit_nm)))
+
+
+@functools.partial(jax.jit, static_argnames=("spec",))
+def simulate_chunk(model: mjx.Model, data0: mjx.Data, params: LegParams, spec: RunSpec) -> RunOutput:
+    """Run a batch of configurations (params leaves of shape (batch,)); the outputs stay on the device."""
+    return jax.vmap(rollout, in_axes=(None, None, 0, None))(model, data0, params, spec)
+
+
+@functools.partial(jax.jit, static_argnames=("spec",))
+def summarize_chunk(out: RunOutput, criteria: Criteria, traj_rows: jax.Array, spec: RunSpec):
+    """Metrics of a simulated chunk, and the decimated hip trajectories of rows `traj_rows` (S,)."""
+    metrics = jax.vmap(run_metrics, in_axes=(0, None, None))(out, criteria, spec)
+    traj = out.heights[traj_rows][:, spec.traj_stride - 1::spec.traj_stride]
+    return metrics, traj
+
+
+@dataclasses.dataclass(frozen=True)
+class ChunkPlan:
+    """Fixed-size chunks over the extended row space: row 0 is the λ = 1 reference, row r ≥ 1 is grid config r − 1."""
+
+    total_rows: int
+    chunk_size: int
+
+    @property
+    def n_chunks(self) -> int:
+        return -(-self.total_rows // self.chunk_size)
+
+    def rows(self, i: int) -> tuple[int, int]:
+        return i * self.chunk_size, min((i + 1) * self.chunk_size, self.total_rows)
+
+
+def bytes_per_config(n_steps: int) -> int:
+    """Device memory per configuration in a chunk: the kept hip trajectory plus XLA's working set (measured ≈ 6.5 KB)."""
+    return 4 * n_steps + 8192
+
+
+def auto_chunk_limit(device: jax.Device, n_steps: int) -> int:
+    """Largest chunk for this device: GPU from its free memory (half of it), CPU a fixed size that keeps caches warm."""
+    if device.platform == "cpu":
+        return CPU_MAX_CHUNK
+    stats = device.memory_stats() or {}
+    free = stats.get("bytes_limit", 0) - stats.get("bytes_in_use", 0)
+    if free <= 0:
+        return 65_536
+    return int(max(1024, min(GPU_MAX_CHUNK, 0.5 * free // bytes_per_config(n_steps))))
+
+
+def chunk_plan(total_rows: int, chunk: int, limit: int) -> ChunkPlan:
+    """Equal chunks of at most `chunk` (or `limit` when chunk = 0) rows, so the padding of the last one is small."""
+    cap = chunk or limit
+    n = -(-total_rows // cap)
+    size = -(-total_rows // n)
+    if not chunk:
+        size = min(cap, -(-size // 8) * 8)  # a multiple of 8: friendlier shapes, few distinct compiles
+    return ChunkPlan(total_rows=total_rows, chunk_size=size)
+
+
+def pick_device(name: str | None) -> jax.Device:
+    """'cpu', 'gpu' or None (JAX's default: the GPU when one is visible)."""
+    if name is None:
+        return jax.devices()[0]
+    try:
+        return jax.devices(name)[0]
+    except RuntimeError:
+        raise ValueError(f"device: no {name!r} device is visible to JAX (available: {jax.devices()[0].platform})") from None
+
+
+def default_trajectory_rows(config: SweepConfig) -> np.ndarray:
+    """Grid flat indices whose trajectories are kept: λ ≈ 0, .3, .5, .7, 1 × delay ≈ 0, 20, 40, 60 ms at the top rate and duty."""
+    near = lambda axis, targets: sorted({int(np.argmin(np.abs(np.asarray(axis) - t))) for t in targets})
+    il = near(config.lam, (0.0, 0.3, 0.5, 0.7, 1.0))
+    idl = near(config.delay_ms, (0.0, 20.0, 40.0, 60.0))
+    jf, jd = int(np.argmax(config.freq_hz)), int(np.argmax(config.duty))
+    return np.array([np.ravel_multi_index((a, b, jf, jd), config.grid_shape) for a in il for b in idl], dtype=np.int64)
+
+
+@dataclasses.dataclass
+class ChunkResult:
+    """Host copy of one finished chunk: grid flat indices [start, stop) and their metrics (each (stop − start,))."""
+
+    index: int
+    start: int
+    stop: int
+    metrics: dict[str, np.ndarray]
+    trajectories: dict[int, np.ndarray]  # grid flat index -> decimated hip heights (m)
+
+
+@dataclasses.dataclass
+class SweepResult:
+    config: SweepConfig
+    metrics: dict[str, np.ndarray]  # flat (n_configs,) arrays, C order over (lam, delay, freq, duty)
+    reference: dict[str, float]  # metrics of the λ = 1 reference run
+    reference_trajectory: np.ndarray  # decimated hip heights (m) of the reference
+    trajectories: dict[int, np.ndarray]
+    traj_dt_s: float
+    device: str
+    timings: dict[str, float]
+    chunk_size: int
+
+
+def _grid_params(config: SweepConfig, grid: FlatGrid, rows: np.ndarray) -> LegParams:
+    """LegParams for extended rows (0 = reference: λ = 1, no delay, every step)."""
+    g = np.maximum(rows - 1, 0)
+    ref = rows == 0
+    return leg_params(config, np.where(ref, 1.0, grid.lam[g]), np.where(ref, 0, grid.delay_steps[g]),
+                      np.where(ref, 1, grid.period_steps[g]), np.where(ref, 1, grid.on_steps[g]))
+
+
+def iter_chunks(config: SweepConfig, *, device: jax.Device, traj_flat: np.ndarray, skip: set[int] = frozenset(),
+                reference_final_m: float | None = None, timings: dict | None = None) -> Iterator[ChunkResult]:
+    """Simulate the grid chunk by chunk (skipping the chunk indices in `skip`); yield each finished chunk.
+
+    The reference is chunk 0's row 0; when chunk 0 is skipped (resume), `reference_final_m` must be given.
+    Chunk 0 also yields the reference as grid index −1.
+    """
+    timings = timings if timings is not None else {}
+    grid = flat_grid(config)
+    plan = chunk_plan(grid.size + 1, config.chunk, auto_chunk_limit(device, config.n_steps))
+    with jax.default_device(device):
+        sim = prepare(config, grid.history_len, device)
+        spec = sim.spec
+        traj_rows_ext = np.concatenate([[0], np.asarray(traj_flat, np.int64) + 1])
+        t0 = time.perf_counter()
+        proto = _grid_params(config, grid, np.arange(plan.chunk_size) % plan.total_rows)
+        sim_exe = simulate_chunk.lower(sim.model, sim.data0, proto, spec).compile()
+        proto_out = jax.eval_shape(lambda p: simulate_chunk(sim.model, sim.data0, p, spec), proto)
+        crit0 = Criteria(jnp.float32(0), jnp.float32(0), jnp.float32(0))
+        sum_exe = summarize_chunk.lower(proto_out, crit0, jnp.zeros(MAX_TRAJ_PER_CHUNK, jnp.int32), spec).compile()
+        timings["compile_s"] = timings.get("compile_s", 0.0) + time.perf_counter() - t0
+        criteria = None
+        if reference_final_m is not None:
+            criteria = _criteria(config, reference_final_m)
+        for i in range(plan.n_chunks):
+            if i in skip:
+                continue
+            start, stop = plan.rows(i)
+            rows = np.arange(start, start + plan.chunk_size)
+            rows = np.where(rows < stop, rows, stop - 1)  # pad the last chunk by repeating its last row
+            t1 = time.perf_counter()
+            out = sim_exe(sim.model, sim.data0, _grid_params(config, grid, rows))
+            if criteria is None:
+                if i != 0:
+                    raise ValueError("the reference run (chunk 0) must be done first, or its final height given")
+                reference_final_m = float(jnp.mean(out.heights[0, -spec.final_steps:]))
+                criteria = _criteria(config, reference_final_m)
+            local = np.flatnonzero((traj_rows_ext >= start) & (traj_rows_ext < stop))
+            if local.size > MAX_TRAJ_PER_CHUNK:
+                raise ValueError(f"trajectories: at most {MAX_TRAJ_PER_CHUNK} kept trajectories per chunk")
+            sel = np.zeros(MAX_TRAJ_PER_CHUNK, np.int32)
+            sel[:local.size] = traj_rows_ext[local] - start
+            metrics, traj = sum_exe(out, criteria, jnp.asarray(sel))
+            metrics = {k: np.asarray(v)[: stop - start] for k, v in metrics.items()}
+            traj = np.asarray(traj)
+            timings["run_s"] = timings.get("run_s", 0.0) + time.perf_counter() - t1
+            keep = {int(traj_rows_ext[j]) - 1: traj[n] for n, j in enumerate(local)}
+            if start == 0:  # peel off the reference row
+                ref_metrics = {k: v[:1] for k, v in metrics.items()}
+                yield ChunkResult(index=-1, start=-1, stop=0, metrics=ref_metrics, trajectories={-1: keep.pop(-1)})
+                metrics = {k: v[1:] for k, v in metrics.items()}
+            yield ChunkResult(index=i, start=max(start - 1, 0), stop=stop - 1, metrics=metrics, trajectories=keep)
+
+
+def _criteria(config: SweepConfig, reference_final_m: float) -> Criteria:
+    band = config.settle_band * (config.drop_height_m - reference_final_m)
+    return Criteria(band_m=jnp.float32(band), max_settling_s=jnp.float32(config.max_settling_s),
+                    min_final_height_m=jnp.float32(config.min_final_height_m))
+
+
+def run_sweep(config: SweepConfig, *, device: str | None = None, progress: bool = True,
+              trajectories: np.ndarray | None = None,
+              on_chunk: Callable[[ChunkResult], None] | None = None) -> SweepResult:
+    """Run the whole grid in memory and return flat metrics (the CLI streams chunks to HDF5 instead)."""
+    dev = pick_device(device)
+    traj_flat = default_trajectory_rows(config) if trajectories is None else np.asarray(trajectories, np.int64)
+    timings: dict[str, float] = {}
+    flat = {name: None for name in METRICS}
+    reference: dict[str, float] = {}
+    ref_traj = np.zeros(0)
+    kept: dict[int, np.ndarray] = {}
+    from tqdm import tqdm
+
+    plan_rows = config.n_configs
+    with tqdm(total=plan_rows, unit="cfg", disable=not progress, desc="sweep") as bar:
+        for chunk in iter_chunks(config, device=dev, traj_flat=traj_flat, timings=timings):
+            if chunk.index == -1:
+                reference = {k: v[0].item() for k, v in chunk.metrics.items()}
+                ref_traj = chunk.trajectories[-1]
+                continue
+            for k, v in chunk.metrics.items():
+                if flat[k] is None:
+                    flat[k] = np.empty(config.n_configs, v.dtype)
+                flat[k][chunk.start:chunk.stop] = v
+            kept.update(chunk.trajectories)
+            if on_chunk is not None:
+                on_chunk(chunk)
+            bar.update(chunk.stop - chunk.start)
+    grid_rows = config.n_configs + 1
+    size = chunk_plan(grid_rows, config.chunk, auto_chunk_limit(dev, config.n_steps)).chunk_size
+    return SweepResult(config=config, metrics=flat, reference=reference, reference_trajectory=ref_traj,
+                       trajectories=kept, traj_dt_s=config.timestep_s * 10, device=describe_device(dev),
+                       timings=timings, chunk_size=size)
+
+
+def describe_device(device: jax.Device) -> str:
+    kind = getattr(device, "device_kind", "") or ""
+    if device.platform == "cpu":
+        import os, platform
+        return f"cpu ({platform.processor() or platform.machine()}, {os.cpu_count()} cores)"
+    return f"{device.platform} ({kind})"
