@@ -43,7 +43,7 @@ class SweepConfig:
     timestep_s: float = 0.001  # physics step; delays and control periods are rounded to whole steps
     min_on_ms: float = 1.0  # shortest motor window: a = max(min_on, duty / f)
     k_total: float = K_TOTAL_PAPER  # Nm/rad, passive + active knee stiffness
-    knee_rest_deg: float = 20.7  # spring rest angle q_d (knee flexion), calibrated by `mjxsweep calibrate`
+    knee_rest_deg: float = 20.62  # spring rest angle q_d (knee flexion), calibrated by `mjxsweep calibrate`
     drop_height_m: float = 0.425  # hip height at release
     torque_limit_nm: float = 2.7  # motor torque bound at the joint (Solo: 9:1 belt, 0.025 Nm/A, 12 A)
     settle_band: float = 0.02  # half-width of the settling band, fraction of (drop height - reference final height)

@@ -9,7 +9,9 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
+import os
 import time
+from pathlib import Path
 from typing import Callable, Iterator
 
 import jax
@@ -218,7 +220,8 @@ def iter_chunks(config: SweepConfig, *, device: jax.Device, traj_flat: np.ndarra
             metrics, traj = sum_exe(out, criteria, jnp.asarray(sel))
             metrics = {k: np.asarray(v)[: stop - start] for k, v in metrics.items()}
             traj = np.asarray(traj)
-            timings["run_s"] = timings.get("run_s", 0.0) + time.perf_counter() - t1
+            timings["last_chunk_s"] = time.perf_counter() - t1
+            timings["run_s"] = timings.get("run_s", 0.0) + timings["last_chunk_s"]
             keep = {int(traj_rows_ext[j]) - 1: traj[n] for n, j in enumerate(local)}
             if start == 0:  # peel off the reference row
                 ref_metrics = {k: v[:1] for k, v in metrics.items()}
@@ -274,3 +277,85 @@ def describe_device(device: jax.Device) -> str:
         import os, platform
         return f"cpu ({platform.processor() or platform.machine()}, {os.cpu_count()} cores)"
     return f"{device.platform} ({kind})"
+
+
+def sweep_to_file(config: SweepConfig, out: str | os.PathLike, *, device: str | None = None, resume: bool = False,
+                  force: bool = False, progress: bool = True, trajectories: np.ndarray | None = None) -> dict:
+    """Run the grid, streaming each chunk into `<out>.partial`; rename the finished file to `out`.
+
+    With `resume`, chunks already marked done in the partial file are skipped. Returns a summary dict.
+    """
+    from tqdm import tqdm
+
+    from .storage import PartialWriter, StorageError, check_writable, now
+
+    out = Path(out)
+    check_writable(out, force=force or resume)
+    if resume and not partial_path_exists(out):
+        raise StorageError(f"resume: no partial file {out}.partial to resume from")
+    dev = pick_device(device)
+    traj_flat = default_trajectory_rows(config) if trajectories is None else np.asarray(trajectories, np.int64)
+    writer = PartialWriter(out, config, resume=resume)
+    timings: dict[str, float] = {}
+    try:
+        done = writer.done
+        ref = writer.reference
+        plan = chunk_plan(config.n_configs + 1, config.chunk, auto_chunk_limit(dev, config.n_steps))
+        skip = set()
+        if ref is not None:
+            for i in range(plan.n_chunks):
+                start, stop = plan.rows(i)
+                if done[max(start - 1, 0):stop - 1].all():
+                    skip.add(i)
+        todo = int((~done).sum())
+        started = time.perf_counter()
+        with tqdm(total=config.n_configs, initial=config.n_configs - todo, unit="cfg", disable=not progress,
+                  desc=f"sweep [{describe_device(dev)}]", dynamic_ncols=True) as bar:
+            chunks = iter_chunks(config, device=dev, traj_flat=traj_flat, skip=skip, timings=timings,
+                                 reference_final_m=None if ref is None else ref["metrics"]["final_height_m"])
+            for chunk in chunks:
+                if chunk.index == -1:
+                    writer.write_reference(chunk.metrics, chunk.trajectories[-1])
+                    continue
+                writer.write_chunk(chunk.start, chunk.stop, chunk.metrics, chunk.trajectories)
+                bar.update(chunk.stop - chunk.start)
+                bar.set_postfix_str(f"{(chunk.stop - chunk.start) / max(timings.get('last_chunk_s', 1e-9), 1e-9):.3g} cfg/s")
+        timings["wall_s"] = time.perf_counter() - started
+        attrs = {"device": describe_device(dev), "timings": timings, "chunk_size": plan.chunk_size,
+                 "n_chunks": plan.n_chunks, "traj_stride_steps": 10}
+        metrics, _ = writer.read_all()
+        path = writer.finalize(attrs, traj_dt_s=config.timestep_s * 10)
+    except BaseException:
+        writer.close() if writer.fh.id.valid else None
+        raise
+    return {"path": str(path), "device": describe_device(dev), "timings": timings, "chunk_size": plan.chunk_size,
+            "n_chunks": plan.n_chunks, "metrics": metrics, "config": config}
+
+
+def partial_path_exists(out: Path) -> bool:
+    from .storage import partial_path
+    return partial_path(Path(out)).exists()
+
+
+def viable_share(config: SweepConfig, viable_flat: np.ndarray) -> np.ndarray:
+    """Share of viable configurations per (frequency, duty): shape (n_freq, n_duty)."""
+    return np.asarray(viable_flat, bool).reshape(config.grid_shape).mean(axis=(0, 1))
+
+
+def simulate_points(config: SweepConfig, lam, delay_ms, freq_hz, duty, device: str | None = None) -> np.ndarray:
+    """Full-resolution hip heights (n, n_steps) of arbitrary configurations (1-D arrays of equal length n).
+
+    Uses the same jitted rollout as the sweep; handy in notebooks, comparisons and tests.
+    """
+    from .grid import delay_steps, on_steps, period_steps
+
+    dt = config.timestep_s
+    per = period_steps(np.atleast_1d(np.asarray(freq_hz, float)), dt)
+    dly = delay_steps(np.atleast_1d(np.asarray(delay_ms, float)) * 1e-3, dt)
+    on = on_steps(per, np.atleast_1d(np.asarray(duty, float)), config.min_on_ms * 1e-3, dt)
+    lam = np.atleast_1d(np.asarray(lam, np.float32))
+    dev = pick_device(device)
+    with jax.default_device(dev):
+        sim = prepare(config, int(dly.max() + per.max() + 1), dev)
+        out = simulate_chunk(sim.model, sim.data0, leg_params(config, lam, dly, per, on), sim.spec)
+        return np.asarray(out.heights)

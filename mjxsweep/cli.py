@@ -1,0 +1,158 @@
+"""Command line: `mjxsweep sweep | plot | calibrate | analyze`. Device flags and JAX settings live here only."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import warnings
+from pathlib import Path
+
+AXIS_FLAGS = {"lam": "--lam", "delay_ms": "--delay-ms", "freq_hz": "--freq-hz", "duty": "--duty"}
+
+
+def _add_sweep_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--config", metavar="FILE.toml", help="TOML file with any config keys (lam, delay_ms, freq_hz, duty, "
+                   "duration_s, ...); flags override it")
+    p.add_argument("--lam", metavar="SPEC", help="passive ratio λ in [0, 1]: a list 0,0.5,1 or start:stop:step "
+                   "(default 0:1:0.05)")
+    p.add_argument("--delay-ms", metavar="SPEC", help="sensorimotor delay in ms (default 0:70:5)")
+    p.add_argument("--freq-hz", metavar="SPEC", help="control frequency in Hz, at most the physics rate "
+                   "(default 20,50,100,250,1000)")
+    p.add_argument("--duty", metavar="SPEC", help="duty cycle as a fraction in (0, 1] (default 0.25,0.5,1)")
+    p.add_argument("--duration", type=float, metavar="S", help="simulated time after release in s (default 2)")
+    p.add_argument("--chunk", type=int, metavar="N", help="configurations per device call (default: automatic)")
+    p.add_argument("--device", choices=("cpu", "gpu"), help="JAX device (default: the GPU when JAX sees one)")
+
+
+def _config_from_args(args: argparse.Namespace):
+    from .config import load_toml, make_config, parse_spec
+
+    overrides = load_toml(args.config) if args.config else {}
+    for key, flag in AXIS_FLAGS.items():
+        text = getattr(args, key)
+        if text is not None:
+            overrides[key] = parse_spec(key, text)
+    if args.duration is not None:
+        overrides["duration_s"] = args.duration
+    if args.chunk is not None:
+        overrides["chunk"] = args.chunk
+    return make_config(overrides)
+
+
+def _summary(result: dict) -> str:
+    import numpy as np
+
+    from .sweep import viable_share
+
+    cfg = result["config"]
+    t = result["timings"]
+    lines = [
+        f"grid        {' x '.join(map(str, cfg.grid_shape))} = {cfg.n_configs} configurations, "
+        f"{cfg.duration_s:g} s at {cfg.timestep_s * 1e3:g} ms ({cfg.n_steps} steps)",
+        f"device      {result['device']}, chunk {result['chunk_size']} x {result['n_chunks']}",
+        f"compile     {t.get('compile_s', 0.0):.2f} s",
+        f"run         {t.get('run_s', 0.0):.2f} s  ({cfg.n_configs * cfg.n_steps / max(t.get('run_s', 1e-9), 1e-9):.3g} "
+        f"configuration-steps/s)",
+        f"output      {result['path']}",
+        "viable share (rows: duty, columns: frequency in Hz)",
+    ]
+    share = viable_share(cfg, result["metrics"]["viable"])
+    lines.append("  duty " + "".join(f"{f:>9g}" for f in cfg.freq_hz))
+    for j, d in enumerate(cfg.duty):
+        lines.append(f"  {d:4.0%} " + "".join(f"{share[i, j]:9.1%}" for i in range(len(cfg.freq_hz))))
+    status = np.bincount(np.asarray(result["metrics"]["status"], int), minlength=4)
+    lines.append(f"status      ok {status[0]}, not settled {status[1]}, fell {status[2]}, diverged {status[3]}")
+    return "\n".join(lines)
+
+
+def cmd_sweep(args: argparse.Namespace) -> int:
+    config = _config_from_args(args)
+    from .storage import check_writable
+
+    check_writable(Path(args.out), force=args.force or args.resume)  # before any compile
+    _setup_jax(args.device)
+    from .plots import plot_file
+    from .sweep import sweep_to_file
+
+    result = sweep_to_file(config, args.out, device=args.device, resume=args.resume, force=args.force,
+                           progress=not args.quiet)
+    print(_summary(result))
+    if not args.no_plots:
+        for p in plot_file(result["path"]):
+            print(f"figure      {p}")
+    return 0
+
+
+def cmd_plot(args: argparse.Namespace) -> int:
+    from .plots import plot_file
+
+    for p in plot_file(args.file, args.out_dir):
+        print(p)
+    return 0
+
+
+def cmd_calibrate(args: argparse.Namespace) -> int:
+    from .calibration import calibrate_rest_angle
+
+    res = calibrate_rest_angle(target_compression=args.target)
+    print(json.dumps(res, indent=2))
+    return 0
+
+
+def _setup_jax(device: str | None) -> None:
+    """Process-wide JAX settings belong to the CLI: platform choice and the persistent compilation cache."""
+    if device == "cpu":
+        os.environ.setdefault("JAX_PLATFORMS", "cpu")
+    import jax
+
+    cache = os.environ.get("MJXSWEEP_CACHE_DIR", str(Path.home() / ".cache" / "mjxsweep" / "jax"))
+    if cache and cache.lower() != "off":
+        jax.config.update("jax_compilation_cache_dir", cache)
+        jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
+        jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="mjxsweep", description="Drop-landing sweeps of hybrid-compliant legs on MuJoCo MJX.")
+    sub = parser.add_subparsers(dest="command", required=True)
+    p = sub.add_parser("sweep", help="run the λ × delay × frequency × duty grid of the single leg",
+                       formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    _add_sweep_args(p)
+    p.add_argument("--out", default="outputs/leg_sweep.h5", help="HDF5 output path")
+    p.add_argument("--resume", action="store_true", help="continue an interrupted sweep from OUT.partial")
+    p.add_argument("--force", action="store_true", help="overwrite an existing output file")
+    p.add_argument("--no-plots", action="store_true", help="skip the figures")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=cmd_sweep)
+    p = sub.add_parser("plot", help="redraw the figures of a results file")
+    p.add_argument("file", help="a finished mjxsweep HDF5 file")
+    p.add_argument("--out-dir", help="where to write the PNGs (default: next to the file)")
+    p.set_defaults(func=cmd_plot)
+    p = sub.add_parser("calibrate", help="find the knee spring rest angle that gives the target peak compression (λ = 1)")
+    p.add_argument("--target", type=float, default=0.10, help="peak compression as a fraction of leg length")
+    p.set_defaults(func=cmd_calibrate)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    from .config import ConfigError
+    from .model import ModelError
+    from .storage import StorageError
+
+    args = build_parser().parse_args(argv)
+    warnings.simplefilter("default")
+    warnings.formatwarning = lambda msg, cat, *a, **k: f"warning: {msg}\n"
+    try:
+        return args.func(args)
+    except (ConfigError, ModelError, StorageError, ValueError) as err:
+        print(f"mjxsweep: error: {err}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("mjxsweep: interrupted; finished chunks are kept in the .partial file (rerun with --resume)", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,263 @@
+"""HDF5 results: a `.partial` file written chunk by chunk, then the finished file, renamed into place atomically.
+
+Finished file layout (opens with `xarray.open_dataset(path, engine="h5netcdf")`):
+  axis datasets `lam`, `delay_s`, `freq_hz`, `duty` (HDF5 dimension scales);
+  one dataset per metric, shape (lam, delay, freq, duty), with `units` and `description` attributes;
+  group `reference` (λ = 1 run) and group `trajectories` (decimated hip heights of selected configurations);
+  root attributes: config (JSON), versions, device, timings, start/end time, git commit.
+"""
+
+from __future__ import annotations
+
+import datetime
+import hashlib
+import json
+import os
+import subprocess
+from importlib import metadata
+from pathlib import Path
+from typing import Any
+
+import h5py
+import numpy as np
+
+from .config import SweepConfig
+from .grid import axis_values
+from .metrics import METRICS, STATUS_TABLE
+
+FORMAT = "mjxsweep.leg_sweep/1"
+AXIS_UNITS = {"lam": "1", "delay_s": "s", "freq_hz": "Hz", "duty": "1"}
+DIMS = ("lam", "delay_s", "freq_hz", "duty")
+
+
+class StorageError(RuntimeError):
+    """An output file is foreign, half-written, or belongs to another config."""
+
+
+def partial_path(path: Path) -> Path:
+    return path.with_name(path.name + ".partial")
+
+
+def config_digest(config: SweepConfig) -> str:
+    """Hash of everything that determines the results (the chunk size does not change them)."""
+    d = config.to_dict()
+    d.pop("chunk")
+    return hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()[:16]
+
+
+def versions() -> dict[str, str]:
+    out = {}
+    for pkg in ("mjxsweep", "mujoco", "mujoco-mjx", "jax", "jaxlib", "numpy", "h5py"):
+        try:
+            out[pkg] = metadata.version(pkg)
+        except metadata.PackageNotFoundError:
+            out[pkg] = "not installed"
+    import platform
+    out["python"] = platform.python_version()
+    return out
+
+
+def git_commit() -> str:
+    """The source tree's commit, when mjxsweep runs from a git checkout; '' otherwise."""
+    try:
+        here = Path(__file__).resolve().parent
+        res = subprocess.run(["git", "-C", str(here), "rev-parse", "HEAD"], capture_output=True, text=True, timeout=5)
+        dirty = subprocess.run(["git", "-C", str(here), "status", "--porcelain", "--untracked-files=no"],
+                               capture_output=True, text=True, timeout=5)
+        return res.stdout.strip() + ("+dirty" if dirty.stdout.strip() else "") if res.returncode == 0 else ""
+    except (OSError, subprocess.SubprocessError):
+        return ""
+
+
+def now() -> str:
+    return datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")
+
+
+def check_writable(path: Path, force: bool) -> None:
+    """Fail early (before any compile) when `path` cannot be written or would clobber a file we did not make."""
+    path = Path(path)
+    parent = path.parent if str(path.parent) else Path(".")
+    if parent.exists() and not parent.is_dir():
+        raise StorageError(f"out: {parent} is not a directory")
+    try:
+        parent.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise StorageError(f"out: cannot create directory {parent}: {err.strerror}") from None
+    if not os.access(parent, os.W_OK):
+        raise StorageError(f"out: directory {parent} is not writable")
+    if path.exists() and not force:
+        kind = describe_file(path)
+        raise StorageError(f"out: {path} already exists ({kind}); pass --force to overwrite it")
+
+
+def describe_file(path: Path) -> str:
+    """'a finished mjxsweep file', 'a foreign file' or 'not an HDF5 file'."""
+    try:
+        with h5py.File(path, "r") as fh:
+            return "a finished mjxsweep file" if fh.attrs.get("format") == FORMAT else "a foreign HDF5 file"
+    except OSError:
+        return "not an HDF5 file"
+
+
+class PartialWriter:
+    """The `.partial` file of a running sweep: flat metric datasets, a `done` mask, the reference, trajectories."""
+
+    def __init__(self, path: Path, config: SweepConfig, *, resume: bool):
+        self.path = Path(path)
+        self.partial = partial_path(self.path)
+        self.config = config
+        n = config.n_configs
+        digest = config_digest(config)
+        if resume and self.partial.exists():
+            try:
+                self.fh = h5py.File(self.partial, "r+")
+            except OSError:
+                raise StorageError(f"resume: {self.partial} is damaged or not an HDF5 file; delete it or pass --force") from None
+            if self.fh.attrs.get("format") != FORMAT + "+partial":
+                self.fh.close()
+                raise StorageError(f"resume: {self.partial} is not an mjxsweep partial file")
+            if self.fh.attrs.get("config_digest") != digest:
+                self.fh.close()
+                raise StorageError(f"resume: {self.partial} belongs to another config (digest "
+                                   f"{self.fh.attrs.get('config_digest')} != {digest}); rerun with the same flags or --force")
+            return
+        if self.partial.exists() and not resume:
+            self.partial.unlink()
+        self.fh = h5py.File(self.partial, "w")
+        self.fh.attrs["format"] = FORMAT + "+partial"
+        self.fh.attrs["config_digest"] = digest
+        self.fh.attrs["config"] = json.dumps(config.to_dict())
+        self.fh.attrs["start_time"] = now()
+        self.fh.create_dataset("done", shape=(n,), dtype=bool, fillvalue=False)
+        self.fh.create_group("metrics")
+        self.fh.create_group("trajectories")
+        self.fh.flush()
+
+    @property
+    def done(self) -> np.ndarray:
+        return self.fh["done"][...]
+
+    @property
+    def reference(self) -> dict[str, Any] | None:
+        if "reference" not in self.fh:
+            return None
+        g = self.fh["reference"]
+        return {"metrics": {k: g.attrs[k].item() if hasattr(g.attrs[k], "item") else g.attrs[k] for k in g.attrs},
+                "heights": g["hip_height_m"][...]}
+
+    def write_reference(self, metrics: dict[str, np.ndarray], heights: np.ndarray) -> None:
+        g = self.fh.require_group("reference")
+        for k, v in metrics.items():
+            g.attrs[k] = np.asarray(v).reshape(-1)[0]
+        if "hip_height_m" in g:
+            del g["hip_height_m"]
+        g.create_dataset("hip_height_m", data=np.asarray(heights, np.float32))
+        self.fh.flush()
+
+    def write_chunk(self, start: int, stop: int, metrics: dict[str, np.ndarray], trajectories: dict[int, np.ndarray]) -> None:
+        """Store flat rows [start, stop) and mark them done; the data is flushed before `done` is set."""
+        g = self.fh["metrics"]
+        for k, v in metrics.items():
+            if k not in g:
+                g.create_dataset(k, shape=(self.config.n_configs,), dtype=v.dtype)
+            g[k][start:stop] = v
+        for idx, h in trajectories.items():
+            name = str(idx)
+            if name in self.fh["trajectories"]:
+                del self.fh["trajectories"][name]
+            self.fh["trajectories"].create_dataset(name, data=np.asarray(h, np.float32))
+        self.fh.flush()
+        self.fh["done"][start:stop] = True
+        self.fh.flush()
+
+    def read_all(self) -> tuple[dict[str, np.ndarray], dict[int, np.ndarray]]:
+        metrics = {k: self.fh["metrics"][k][...] for k in METRICS if k in self.fh["metrics"]}
+        traj = {int(k): v[...] for k, v in self.fh["trajectories"].items()}
+        return metrics, traj
+
+    def close(self) -> None:
+        self.fh.close()
+
+    def finalize(self, attrs: dict[str, Any], traj_dt_s: float, out_path: Path | None = None) -> Path:
+        """Write the finished file next to the target, rename it into place, delete the partial file."""
+        if not self.done.all():
+            raise StorageError(f"{self.partial}: {int((~self.done).sum())} configurations are not computed yet")
+        metrics, traj = self.read_all()
+        ref = self.reference
+        attrs = {"start_time": self.fh.attrs["start_time"], **attrs}
+        self.close()
+        target = Path(out_path or self.path)
+        write_results(target, self.config, metrics, ref, traj, traj_dt_s, attrs)
+        self.partial.unlink()
+        return target
+
+
+def write_results(path: Path, config: SweepConfig, metrics: dict[str, np.ndarray], reference: dict[str, Any] | None,
+                  trajectories: dict[int, np.ndarray], traj_dt_s: float, attrs: dict[str, Any]) -> Path:
+    """Write a finished results file atomically (a `.tmp` sibling, then os.replace)."""
+    path = Path(path)
+    tmp = path.with_name(path.name + ".tmp")
+    shape = config.grid_shape
+    axes = axis_values(config)
+    with h5py.File(tmp, "w") as fh:
+        fh.attrs["format"] = FORMAT
+        scales = []
+        for name in DIMS:
+            ds = fh.create_dataset(name, data=axes[name])
+            ds.attrs["units"] = AXIS_UNITS[name]
+            ds.make_scale(name)
+            scales.append(ds)
+        for name, (units, desc) in METRICS.items():
+            if name not in metrics:
+                continue
+            ds = fh.create_dataset(name, data=np.asarray(metrics[name]).reshape(shape), compression="gzip", shuffle=True)
+            ds.attrs["units"] = units
+            ds.attrs["description"] = desc
+            if name == "status":
+                ds.attrs["codes"] = json.dumps(STATUS_TABLE)
+            for i, sc in enumerate(scales):
+                ds.dims[i].attach_scale(sc)
+        if reference is not None:
+            g = fh.create_group("reference")
+            for k, v in reference["metrics"].items():
+                g.attrs[k] = v
+            g.create_dataset("hip_height_m", data=np.asarray(reference["heights"], np.float32))
+        if trajectories:
+            idx = np.array(sorted(trajectories), dtype=np.int64)
+            g = fh.create_group("trajectories")
+            g.attrs["dt_s"] = traj_dt_s
+            g.create_dataset("flat_index", data=idx)
+            sub = np.unravel_index(idx, shape)
+            for name, s in zip(DIMS, sub):
+                g.create_dataset(name, data=axes[name][s])
+            g.create_dataset("hip_height_m", data=np.stack([trajectories[i] for i in idx]).astype(np.float32))
+        fh.attrs["config"] = json.dumps(config.to_dict())
+        fh.attrs["config_digest"] = config_digest(config)
+        fh.attrs["versions"] = json.dumps(versions())
+        fh.attrs["git_commit"] = git_commit()
+        fh.attrs["end_time"] = now()
+        for k, v in attrs.items():
+            fh.attrs[k] = json.dumps(v) if isinstance(v, (dict, list)) else v
+    os.replace(tmp, path)
+    return path
+
+
+def read_results(path: str | Path) -> dict[str, Any]:
+    """Load a finished file into plain NumPy: axes, metrics (4-D), reference, trajectories, attributes."""
+    path = Path(path)
+    if not path.is_file():
+        raise StorageError(f"file: {path} does not exist")
+    kind = describe_file(path)
+    if kind != "a finished mjxsweep file":
+        raise StorageError(f"file: {path} is {kind}, not a finished mjxsweep sweep")
+    with h5py.File(path, "r") as fh:
+        out: dict[str, Any] = {"axes": {n: fh[n][...] for n in DIMS},
+                               "metrics": {n: fh[n][...] for n in METRICS if n in fh},
+                               "attrs": {k: (v.decode() if isinstance(v, bytes) else v) for k, v in fh.attrs.items()}}
+        out["config"] = json.loads(out["attrs"]["config"])
+        if "reference" in fh:
+            out["reference"] = {"metrics": dict(fh["reference"].attrs), "heights": fh["reference/hip_height_m"][...]}
+        if "trajectories" in fh:
+            g = fh["trajectories"]
+            out["trajectories"] = {k: g[k][...] for k in g} | {"dt_s": float(g.attrs["dt_s"])}
+    return out

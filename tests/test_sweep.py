@@ -1,0 +1,77 @@
+"""The sweep end to end on a small grid: verdicts, the reference, recompilation, divergence."""
+
+import math
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from mjxsweep.config import make_config
+from mjxsweep.metrics import Status
+from mjxsweep.sweep import leg_params, prepare, run_sweep, simulate_chunk
+
+
+def grid_metric(result, name):
+    return result.metrics[name].reshape(result.config.grid_shape)
+
+
+def test_reference_lands_and_settles(small_sweep):
+    ref = small_sweep.reference
+    assert ref["status"] == Status.OK
+    assert 0.30 <= ref["final_height_m"] <= 0.33
+    assert ref["peak_compression"] == pytest.approx(0.10, abs=0.005)  # the calibration target
+    assert ref["settling_time_s"] < 0.7
+
+
+def test_paper_verdicts_on_small_grid(small_sweep):
+    viable = grid_metric(small_sweep, "viable")
+    lam = list(small_sweep.config.lam)
+    delay = list(small_sweep.config.delay_ms)
+    f1k = list(small_sweep.config.freq_hz).index(1000.0)
+    # λ = 1 always lands; λ = 0 with no delay at 1 kHz lands; λ = 0 with 50 ms at 1 kHz does not
+    assert viable[lam.index(1.0)].all()
+    assert viable[lam.index(0.0), delay.index(0.0), f1k, -1]
+    assert not viable[lam.index(0.0), delay.index(50.0), f1k, -1]
+
+
+def test_lambda_one_is_the_same_everywhere(small_sweep):
+    final = grid_metric(small_sweep, "final_height_m")[-1]
+    settle = grid_metric(small_sweep, "settling_time_s")[-1]
+    # Identical physics; XLA may vectorise batch rows differently, so allow float32 rounding (µm, one step).
+    assert np.ptp(final) < 1e-5 and np.ptp(settle) <= 1.5e-3
+    assert final.flat[0] == pytest.approx(small_sweep.reference["final_height_m"])
+
+
+def test_status_is_consistent_with_metrics(small_sweep, small_config):
+    status = small_sweep.metrics["status"]
+    viable = small_sweep.metrics["viable"]
+    np.testing.assert_array_equal(viable, status == Status.OK)
+    fell = small_sweep.metrics["final_height_m"] < small_config.min_final_height_m
+    assert np.all(status[fell] == Status.FELL)
+    slow = (small_sweep.metrics["settling_time_s"] > small_config.max_settling_s) & ~fell
+    assert np.all(status[slow] == Status.NOT_SETTLED)
+    assert np.all(small_sweep.metrics["motor_energy_j"][small_sweep.metrics["status"] >= 0] >= 0)
+
+
+def test_same_size_grid_does_not_recompile(small_sweep, small_config):
+    before = simulate_chunk._cache_size()
+    other = make_config({**small_config.to_dict(), "lam": [0.1, 0.6, 0.9], "delay_ms": [5.0, 15.0, 35.0],
+                         "freq_hz": [100.0, 250.0]})
+    res = run_sweep(other, progress=False)
+    assert simulate_chunk._cache_size() == before
+    assert res.metrics["viable"].shape == (36,)
+
+
+def test_diverging_configuration_is_frozen_and_isolated():
+    config = make_config({"duration_s": 0.5})
+    sim = prepare(config, history_len=8)
+    base = leg_params(config, np.array([0.5, 0.2, 0.8], np.float32), np.array([2, 3, 0]), np.array([1, 2, 4]),
+                      np.array([1, 1, 2]))
+    poisoned = base._replace(k_passive=base.k_passive.at[1].set(jnp.nan))
+    clean = simulate_chunk(sim.model, sim.data0, base, sim.spec)
+    bad = simulate_chunk(sim.model, sim.data0, poisoned, sim.spec)
+    assert int(bad.acc.diverged_step[1]) >= 0 and int(clean.acc.diverged_step[1]) == -1
+    assert np.all(np.isfinite(np.asarray(bad.heights)))  # frozen at the last finite state, never NaN
+    for i in (0, 2):  # the neighbours are bit-identical to a run without the bad configuration
+        np.testing.assert_array_equal(np.asarray(bad.heights[i]), np.asarray(clean.heights[i]))
+        assert int(bad.acc.diverged_step[i]) == -1
