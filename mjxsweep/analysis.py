@@ -367,10 +367,11 @@ def stability_map(params: PendulumParams, lam, delay_s, freq_hz, duty, dt=5e-4, 
 
     lam: (nl,) passive fraction; delay_s: (nd,) s; freq_hz: (nf,) Hz; duty: (nc,) fraction. Returns
       spectral_radius (nl, nd, nf, nc) float, stable (nl, nd, nf, nc) bool (radius < 1),
+      growth_rate_per_s (nl, nd, nf, nc) = f·ln ρ (1/s; comparable across frequencies, unlike ρ per period),
       critical_delay_s (nl,) exact continuous-time margin, pade_critical_delay_s (nl,) Padé-3 margin,
       and the axes themselves (lam, delay_s, freq_hz, duty).
-    One matrix exponential per λ, one batched eigvals per (freq, delay, duty) over all λ: the paper's
-    4725-cell grid takes about a second.
+    Timings are rounded to whole dt steps as in `spectral_radius`. One matrix exponential per λ and one batched
+    eigvals per distinct rounded (period, delay, on-time) over all λ: the paper's 4725-cell grid takes ~0.2 s.
     """
     if not isinstance(params, PendulumParams):
         raise ValueError(f"params: expected a PendulumParams, got {type(params).__name__}")
@@ -392,9 +393,12 @@ def stability_map(params: PendulumParams, lam, delay_s, freq_hz, duty, dt=5e-4, 
             cache[key] = _radius(_monodromy(phi_pow, csum, k_active, *key))
         radius[:, j, i, c] = cache[key]
     plant = [(params.inertia, params.damping, kp, ka, params.mgl) for kp, ka in zip(k_passive, k_active)]
+    with np.errstate(divide="ignore"):  # ρ = 0 (deadbeat) is a rate of −inf
+        rate = np.log(radius) * freq_hz[None, None, :, None]
     return {
         "spectral_radius": radius,
         "stable": radius < 1.0,
+        "growth_rate_per_s": rate,
         "critical_delay_s": np.array([critical_delay(*p) for p in plant]),
         "pade_critical_delay_s": np.array([pade_critical_delay(*p, order=3) for p in plant]),
         "lam": lam, "delay_s": delay_s, "freq_hz": freq_hz, "duty": duty,
@@ -462,7 +466,8 @@ def step_response(inertia, damping, k_passive, k_active, mgl, delay_s, t_end=1.0
     the same poles, a different response during the first τ.)
     exact=False: the Padé-`order` LTI model simulated with scipy.signal.lsim on t = 0, dt, …, >= t_end.
     exact=True: the true delay, by fixed-step RK4 with Hermite-interpolated history (4th order); the step is dt,
-    or the largest step below dt that divides delay_s, and t runs to the first node >= t_end.
+    or the largest step below dt that divides delay_s (delay_s itself when delay_s < dt, so microsecond delays are
+    slow), and t runs to the first node >= t_end.
     """
     inertia, damping, k_passive, k_active, mgl = _check_plant(inertia, damping, k_passive, k_active, mgl)
     delay_s = _check_delay("delay_s", delay_s)

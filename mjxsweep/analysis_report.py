@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 import os
 import time
 from pathlib import Path
@@ -35,8 +36,8 @@ def scalar_report(params: an.PendulumParams, lam: float, delay_s: float, freq_hz
 
     Keys: lam, delay_s, freq_hz, duty, k_passive, k_active (Nm/rad); critical_delay_s (exact) and
     pade_critical_delay_s (Padé-`order`), math.inf when stable for every delay; dominant_pole_real/imag (1/s,
-    Padé model at delay_s); spectral_radius (sampled loop, < 1 stable); stable_continuous, stable_pade,
-    stable_sampled (bools). Note json.dumps writes math.inf as `Infinity` (pass allow_nan=False to forbid it).
+    Padé model at delay_s); spectral_radius (sampled loop, < 1 stable) and growth_rate_per_s = f·ln ρ (1/s);
+    stable_continuous, stable_pade, stable_sampled (bools). Note json.dumps writes math.inf as `Infinity` (pass allow_nan=False to forbid it).
     """
     k_passive, k_active = params.gains(lam)
     plant = (params.inertia, params.damping, k_passive, k_active, params.mgl)
@@ -49,7 +50,7 @@ def scalar_report(params: an.PendulumParams, lam: float, delay_s: float, freq_hz
         "k_passive": float(k_passive), "k_active": float(k_active),
         "critical_delay_s": float(crit), "pade_critical_delay_s": float(crit_pade),
         "dominant_pole_real": float(pole.real), "dominant_pole_imag": float(abs(pole.imag)),
-        "spectral_radius": float(rho),
+        "spectral_radius": float(rho), "growth_rate_per_s": float(freq_hz * np.log(rho)) if rho > 0 else -math.inf,
         "stable_continuous": bool(delay_s < crit), "stable_pade": bool(pole.real < 0), "stable_sampled": bool(rho < 1),
     }
 
@@ -61,7 +62,8 @@ def _write_h5(path: Path, result: dict, params: an.PendulumParams, dt: float, mi
         f.attrs["params"] = json.dumps(dataclasses.asdict(params))
         f.attrs["dt_s"] = dt
         f.attrs["min_on_s"] = min_on_s
-        f.attrs["model"] = ("I θ'' + B θ' + (K_p + mgl) θ + K_a θ(t − τ) = 0, K_p = λ K_total, K_a = (1 − λ) K_total; "
+        f.attrs["model"] = ("I θ'' + B θ' + (K_p + mgl) θ + K_a θ(t − τ) = 0, "
+                            "K_p = λ K_total, K_a = (1 − λ) K_total; "
                             "sampled-data loop with the simulation's timing (mjxsweep.analysis.spectral_radius)")
         scales = {}
         for name in AXES:
@@ -73,6 +75,8 @@ def _write_h5(path: Path, result: dict, params: an.PendulumParams, dt: float, mi
             "spectral_radius": (result["spectral_radius"].astype(np.float64), "1 (|eigenvalue| per control period)"),
             # uint8, not HDF5's bool enum, so netCDF readers (xarray/h5netcdf) take it too.
             "stable": (result["stable"].astype(np.uint8), "1 = stable (spectral_radius < 1), 0 = unstable"),
+            "growth_rate_per_s": (result["growth_rate_per_s"].astype(np.float64),
+                                  "1/s (freq_hz · ln spectral_radius)"),
         }
         for name, (data, units) in grid.items():
             ds = f.create_dataset(name, data=data)
@@ -112,7 +116,7 @@ def _fig_poles(path: Path, params: an.PendulumParams) -> None:
             for ax in axes:
                 ax.scatter(p.real, p.imag, **style)
     dominant = np.array(dominant)
-    # The Padé poles of small delays sit near −4.6/τ (off to −∞ as τ → 0): the wide view stops at the 10 ms ones.
+    # The Padé poles of small delays sit near −4.6/τ (off to −∞ as τ → 0): the wide view stops at ~10 ms.
     axes[0].set_xlim(-500.0, 20.0)
     axes[0].set_ylim(-500.0, 500.0)
     pad = 1.0 + 0.1 * np.ptp(dominant.real)
@@ -188,34 +192,34 @@ def _edges(x: np.ndarray) -> np.ndarray:
 def _fig_sampled(path: Path, result: dict) -> None:
     """Stable / unstable over λ × delay, panels duty (rows) × frequency (columns).
 
-    Colour is the spectral radius ρ on a scale split at ρ = 1 (greens stable, reds unstable), so the margin shows
-    even where every cell is stable; the black line is the continuous-time critical delay (when in range).
+    Colour is the growth rate f·ln ρ (1/s) on a scale split at 0 (greens stable, reds unstable), so the margin
+    shows even where every cell is stable and compares across frequencies (ρ itself is per control period);
+    dots mark unstable cells, the black line is the continuous-time critical delay (when in range).
     """
     lam, delay, freq, duty = (np.asarray(result[k]) for k in AXES)
-    rho = np.asarray(result["spectral_radius"])
+    rate = np.clip(np.asarray(result["growth_rate_per_s"]), -1e3, 1e3)
     crit = 1e3 * np.asarray(result["critical_delay_s"])
-    lo, hi = min(float(rho.min()), 0.999), max(float(rho.max()), 1.001)
-    norm = matplotlib.colors.TwoSlopeNorm(vmin=lo, vcenter=1.0, vmax=hi)
+    bound = max(float(np.abs(rate).max()), 1e-3)
+    norm = matplotlib.colors.TwoSlopeNorm(vmin=-bound, vcenter=0.0, vmax=bound)
     fig, axes = plt.subplots(duty.size, freq.size, figsize=(2.6 * freq.size + 1.5, 2.4 * duty.size + 1.0),
                              squeeze=False, sharex=True, sharey=True)
     mesh = None
     for r, u in enumerate(duty):
         for c, f in enumerate(freq):
             ax = axes[r, c]
-            cell = rho[:, :, c, r].T  # (delay, lam) for pcolormesh
-            mesh = ax.pcolormesh(_edges(lam), _edges(1e3 * delay), cell, cmap="RdYlGn_r", norm=norm, shading="flat")
-            unstable = ~np.asarray(result["stable"])[:, :, c, r].T
+            mesh = ax.pcolormesh(_edges(lam), _edges(1e3 * delay), rate[:, :, c, r].T, cmap="RdYlGn_r", norm=norm,
+                                 shading="flat")
+            unstable = ~np.asarray(result["stable"])[:, :, c, r].T  # (delay, lam)
             yy, xx = np.nonzero(unstable)
             ax.plot(lam[xx], 1e3 * delay[yy], "k.", ms=2)
             ax.plot(lam, np.where(np.isfinite(crit), crit, np.nan), "k-", lw=1.0)
             ax.set_ylim(_edges(1e3 * delay)[[0, -1]])
-            n_bad = int(unstable.sum())
-            ax.set_title(f"{f:g} Hz, duty {u:g}\n{n_bad}/{unstable.size} unstable", fontsize=8)
+            ax.set_title(f"{f:g} Hz, duty {u:g}\n{int(unstable.sum())}/{unstable.size} unstable", fontsize=8)
             if c == 0:
                 ax.set_ylabel("delay (ms)", fontsize=8)
             if r == duty.size - 1:
                 ax.set_xlabel("λ", fontsize=8)
-    fig.colorbar(mesh, ax=axes, label="spectral radius ρ (< 1 stable; dots: unstable cells)")
+    fig.colorbar(mesh, ax=axes, label="growth rate f·ln ρ (1/s); < 0 stable, dots: unstable cells")
     fig.suptitle("sampled-data loop with the simulation's timing; black line: continuous-time critical delay",
                  fontsize=9)
     fig.savefig(path, dpi=110)
@@ -229,7 +233,7 @@ def run_analysis(out_dir, params: an.PendulumParams | None = None, lam=None, del
     Defaults: PendulumParams.paper() and the paper's grid (21 λ × 15 delays 0..70 ms × 5 freqs × 3 duty).
     Returns {"h5", "poles_png", "step_png", "critical_delay_png", "sampled_map_png"} (str paths) and scalars:
     critical_delay_s / pade_critical_delay_s at λ = 0 and 0.7 (keys "..._lam0", "..._lam0.7", inf = never
-    unstable), n_cells, n_stable, max_spectral_radius, elapsed_s.
+    unstable), n_cells, n_stable, max_spectral_radius, max_growth_rate_per_s, elapsed_s.
     """
     t0 = time.perf_counter()
     out = Path(out_dir)
@@ -260,5 +264,6 @@ def run_analysis(out_dir, params: an.PendulumParams | None = None, lam=None, del
     report["n_cells"] = int(result["stable"].size)
     report["n_stable"] = int(result["stable"].sum())
     report["max_spectral_radius"] = float(result["spectral_radius"].max())
+    report["max_growth_rate_per_s"] = float(result["growth_rate_per_s"].max())
     report["elapsed_s"] = time.perf_counter() - t0
     return report

@@ -101,6 +101,46 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_analyze(args: argparse.Namespace) -> int:
+    from . import analysis as an
+    from .analysis_report import run_analysis, scalar_report
+    from .config import parse_spec
+
+    base = an.PendulumParams.paper(length_m=args.length)
+    params = an.PendulumParams(inertia=args.inertia if args.inertia is not None else base.inertia,
+                               damping=args.damping, k_total=args.k_total,
+                               mgl=args.mgl if args.mgl is not None else base.mgl)
+    if args.json:
+        rep = scalar_report(params, args.lam_value, args.delay_ms_value * 1e-3, args.freq_hz_value, args.duty_value,
+                            dt=args.dt)
+        print(json.dumps(rep | {"params": vars(params)}, indent=2))
+        return 0
+    axes = {k: (None if getattr(args, k) is None else parse_spec(k, getattr(args, k)))
+            for k in ("lam", "delay_ms", "freq_hz", "duty")}
+    rep = run_analysis(args.out_dir, params, lam=axes["lam"],
+                       delay_s=None if axes["delay_ms"] is None else tuple(d * 1e-3 for d in axes["delay_ms"]),
+                       freq_hz=axes["freq_hz"], duty=axes["duty"], dt=args.dt)
+    for k, v in rep.items():
+        print(f"{k:32s} {v}")
+    return 0
+
+
+def cmd_bench(args: argparse.Namespace) -> int:
+    from .config import parse_spec
+
+    _setup_jax(args.device)
+    from .bench import format_table, run_bench
+
+    batches = [int(b) for b in parse_spec("batch", args.batch)]
+    result = run_bench(batches, duration_s=args.duration, device=args.device, repeats=args.repeats,
+                       native_configs=args.native)
+    print(format_table(result))
+    if args.json:
+        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.json).write_text(json.dumps(result, indent=2))
+    return 0
+
+
 def _setup_jax(device: str | None) -> None:
     """Process-wide JAX settings belong to the CLI: platform choice and the persistent compilation cache."""
     if device == "cpu":
@@ -133,6 +173,36 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("calibrate", help="find the knee spring rest angle that gives the target peak compression (λ = 1)")
     p.add_argument("--target", type=float, default=0.10, help="peak compression as a fraction of leg length")
     p.set_defaults(func=cmd_calibrate)
+    p = sub.add_parser("bench", help="throughput of the MJX rollout at several batch sizes and the MuJoCo C baseline",
+                       formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    p.add_argument("--batch", default="1024,4725", help="batch sizes (comma list)")
+    p.add_argument("--duration", type=float, default=2.0, help="simulated seconds per configuration")
+    p.add_argument("--repeats", type=int, default=2, help="timed runs per batch (the best is reported)")
+    p.add_argument("--native", type=int, default=8, help="configurations for the MuJoCo C baseline (0: skip)")
+    p.add_argument("--device", choices=("cpu", "gpu"), help="JAX device (default: the GPU when JAX sees one)")
+    p.add_argument("--json", metavar="PATH", help="also write the results as JSON")
+    p.set_defaults(func=cmd_bench)
+    p = sub.add_parser("analyze", help="reduced-order pendulum: Padé poles, exact critical delay, sampled-data map",
+                       formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    p.add_argument("--out-dir", default="outputs", help="where analysis.h5 and the figures go")
+    p.add_argument("--inertia", type=float, help="I in kg m^2 (default: point mass m l^2 with the paper's m = 0.5 kg)")
+    p.add_argument("--length", type=float, default=0.16, help="l in m, for the default I and mgl")
+    p.add_argument("--damping", type=float, default=0.14, help="B in Nms/rad")
+    p.add_argument("--k-total", type=float, default=1.15, help="K_total in Nm/rad")
+    p.add_argument("--mgl", type=float, help="gravity stiffness m g l in Nm/rad (may be 0 or negative; "
+                   "default: m g l of the hanging pendulum)")
+    p.add_argument("--dt", type=float, default=5e-4, help="discretisation step of the sampled-data model in s")
+    p.add_argument("--lam", metavar="SPEC", help="λ axis (default 0:1:0.05)")
+    p.add_argument("--delay-ms", metavar="SPEC", help="delay axis in ms (default 0:70:5)")
+    p.add_argument("--freq-hz", metavar="SPEC", help="frequency axis in Hz (default 20,50,100,250,1000)")
+    p.add_argument("--duty", metavar="SPEC", help="duty axis, fractions (default 0.25,0.5,1)")
+    p.add_argument("--json", action="store_true", help="print the scalar results of ONE configuration as JSON "
+                   "(given by --at-lam, --at-delay-ms, --at-freq-hz, --at-duty)")
+    p.add_argument("--at-lam", dest="lam_value", type=float, default=0.0)
+    p.add_argument("--at-delay-ms", dest="delay_ms_value", type=float, default=20.0)
+    p.add_argument("--at-freq-hz", dest="freq_hz_value", type=float, default=1000.0)
+    p.add_argument("--at-duty", dest="duty_value", type=float, default=1.0)
+    p.set_defaults(func=cmd_analyze)
     return parser
 
 

@@ -116,10 +116,11 @@ class PartialWriter:
             if self.fh.attrs.get("format") != FORMAT + "+partial":
                 self.fh.close()
                 raise StorageError(f"resume: {self.partial} is not an mjxsweep partial file")
-            if self.fh.attrs.get("config_digest") != digest:
+            theirs = self.fh.attrs.get("config_digest")
+            if theirs != digest:
                 self.fh.close()
-                raise StorageError(f"resume: {self.partial} belongs to another config (digest "
-                                   f"{self.fh.attrs.get('config_digest')} != {digest}); rerun with the same flags or --force")
+                raise StorageError(f"resume: {self.partial} belongs to another config (digest {theirs} != {digest}); "
+                                   "rerun with the same flags, or drop --resume to start over")
             return
         if self.partial.exists() and not resume:
             self.partial.unlink()

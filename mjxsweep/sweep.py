@@ -318,6 +318,7 @@ def sweep_to_file(config: SweepConfig, out: str | os.PathLike, *, device: str | 
                     writer.write_reference(chunk.metrics, chunk.trajectories[-1])
                     continue
                 writer.write_chunk(chunk.start, chunk.stop, chunk.metrics, chunk.trajectories)
+                _maybe_abort_for_tests(chunk.index)
                 bar.update(chunk.stop - chunk.start)
                 bar.set_postfix_str(f"{(chunk.stop - chunk.start) / max(timings.get('last_chunk_s', 1e-9), 1e-9):.3g} cfg/s")
         timings["wall_s"] = time.perf_counter() - started
@@ -326,10 +327,20 @@ def sweep_to_file(config: SweepConfig, out: str | os.PathLike, *, device: str | 
         metrics, _ = writer.read_all()
         path = writer.finalize(attrs, traj_dt_s=config.timestep_s * 10)
     except BaseException:
-        writer.close() if writer.fh.id.valid else None
+        if writer.fh.id.valid:
+            writer.close()
         raise
     return {"path": str(path), "device": describe_device(dev), "timings": timings, "chunk_size": plan.chunk_size,
             "n_chunks": plan.n_chunks, "metrics": metrics, "config": config}
+
+
+def _maybe_abort_for_tests(chunk_index: int) -> None:
+    """Kill this process (SIGKILL, no cleanup) after chunk N when MJXSWEEP_KILL_AFTER_CHUNK=N: the resume test's crash."""
+    target = os.environ.get("MJXSWEEP_KILL_AFTER_CHUNK")
+    if target is not None and chunk_index >= int(target):
+        import signal
+
+        os.kill(os.getpid(), signal.SIGKILL)
 
 
 def partial_path_exists(out: Path) -> bool:

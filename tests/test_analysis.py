@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import math
+import time
 
 import h5py
 import numpy as np
@@ -256,6 +257,20 @@ def test_stability_map_shapes_and_cells():
         assert out["spectral_radius"][idx] == pytest.approx(expected, rel=1e-12)
     assert out["critical_delay_s"][0] == an.critical_delay(*plant(LEG, 0.0))
     assert out["critical_delay_s"][2] == math.inf  # λ = 1: no active spring
+    np.testing.assert_allclose(out["growth_rate_per_s"],
+                               np.log(out["spectral_radius"]) * np.array(freq)[None, None, :, None])
+
+
+def test_stability_map_paper_grid():
+    """The paper's 4725 cells in one call (about a second). With the paper's pendulum every cell is stable:
+    its delay margin at λ = 0 (184 ms) lies far beyond the grid's 70 ms."""
+    start = time.perf_counter()
+    out = an.stability_map(PAPER, rep.PAPER_LAM, rep.PAPER_DELAY_S, rep.PAPER_FREQ_HZ, rep.PAPER_DUTY)
+    assert time.perf_counter() - start < 30.0
+    assert out["spectral_radius"].shape == (21, 15, 5, 3)
+    assert out["stable"].all()
+    assert np.isinf(out["critical_delay_s"][4:]).all()
+    assert out["critical_delay_s"][0] == pytest.approx(0.18366, abs=1e-5)
 
 
 # ---------------------------------------------------------------------------------------------- time responses

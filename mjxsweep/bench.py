@@ -1,0 +1,83 @@
+"""Benchmark: MJX sweep throughput at several batch sizes, and the MuJoCo C baseline, in ONE run on this device.
+
+Reported per row: compile time, run time (best of `repeats`), configuration-steps per second, bytes per config.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import jax
+import numpy as np
+
+from .config import SweepConfig, make_config
+from .model import load_model
+from .native import native_rollout
+from .sweep import describe_device, leg_params, pick_device, prepare, simulate_chunk
+
+
+def _random_params(config: SweepConfig, n: int, seed: int = 0):
+    rng = np.random.default_rng(seed)
+    period = rng.choice([1, 4, 10, 20, 50], n)
+    duty = rng.choice([0.25, 0.5, 1.0], n)
+    on = np.clip(np.maximum(1, np.floor(duty * period + 0.5)), 1, period)
+    return leg_params(config, rng.uniform(0, 1, n), rng.integers(0, 71, n), period, on)
+
+
+def bench_mjx(batch: int, config: SweepConfig, device: jax.Device, repeats: int = 2) -> dict:
+    """Compile and run one chunk of `batch` random configurations; returns timings and throughput."""
+    with jax.default_device(device):
+        sim = prepare(config, history_len=71 + 50 + 1, device=device)
+        params = _random_params(config, batch)
+        t0 = time.perf_counter()
+        exe = simulate_chunk.lower(sim.model, sim.data0, params, sim.spec).compile()
+        compile_s = time.perf_counter() - t0
+        runs = []
+        for _ in range(repeats):
+            t1 = time.perf_counter()
+            jax.block_until_ready(exe(sim.model, sim.data0, params))
+            runs.append(time.perf_counter() - t1)
+        mem = None
+        try:
+            mem = exe.memory_analysis()
+        except Exception:  # not every backend reports it
+            pass
+    run_s = min(runs)
+    temp = getattr(mem, "temp_size_in_bytes", None) if mem is not None else None
+    out_b = getattr(mem, "output_size_in_bytes", None) if mem is not None else None
+    per_cfg = None if temp is None else (temp + (out_b or 0)) / batch
+    return {"backend": "mjx", "batch": batch, "n_steps": config.n_steps, "compile_s": compile_s, "run_s": run_s,
+            "config_steps_per_s": batch * config.n_steps / run_s, "bytes_per_config": per_cfg}
+
+
+def bench_native(config: SweepConfig, n_configs: int = 8) -> dict:
+    """MuJoCo C `mj_step` with the plain-Python controller, one core: the serial baseline."""
+    m = load_model(timestep_s=config.timestep_s)
+    t0 = time.perf_counter()
+    for i in range(n_configs):
+        native_rollout(m, lam=i / max(n_configs - 1, 1), k_total=config.k_total, q_ref=math.radians(config.knee_rest_deg),
+                       delay=20, period=4, on=2, torque_limit=config.torque_limit_nm,
+                       drop_height_m=config.drop_height_m, n_steps=config.n_steps)
+    run_s = time.perf_counter() - t0
+    return {"backend": "mujoco-c+python", "batch": 1, "n_steps": config.n_steps, "compile_s": 0.0,
+            "run_s": run_s / n_configs, "config_steps_per_s": n_configs * config.n_steps / run_s, "bytes_per_config": None}
+
+
+def run_bench(batches: list[int], duration_s: float = 2.0, device: str | None = None, repeats: int = 2,
+              native_configs: int = 8) -> dict:
+    config = make_config({"duration_s": duration_s})
+    dev = pick_device(device)
+    rows = [bench_native(config, native_configs)] if native_configs else []
+    rows += [bench_mjx(b, config, dev, repeats) for b in batches]
+    return {"device": describe_device(dev), "jax": jax.__version__, "duration_s": duration_s, "rows": rows}
+
+
+def format_table(result: dict) -> str:
+    lines = [f"device {result['device']}, jax {result['jax']}, {result['duration_s']:g} s per configuration",
+             f"{'backend':18s} {'batch':>8s} {'compile s':>10s} {'run s':>10s} {'cfg-steps/s':>12s} {'B/config':>10s}"]
+    for r in result["rows"]:
+        bpc = "-" if r["bytes_per_config"] is None else f"{r['bytes_per_config']:.0f}"
+        lines.append(f"{r['backend']:18s} {r['batch']:8d} {r['compile_s']:10.2f} {r['run_s']:10.3f} "
+                     f"{r['config_steps_per_s']:12.3g} {bpc:>10s}")
+    return "\n".join(lines)

@@ -1,0 +1,150 @@
+"""The command line and the results file: validation before compile, atomic output, resume after a kill."""
+
+import json
+import os
+import subprocess
+import sys
+
+import h5py
+import numpy as np
+import pytest
+
+from mjxsweep.cli import main
+
+TINY = ["--lam", "0,0.5,1", "--delay-ms", "0,40", "--freq-hz", "100,1000", "--duty", "1", "--duration", "0.8"]
+
+
+@pytest.fixture(scope="session", autouse=True)
+def private_compile_cache(tmp_path_factory):
+    # The CLI's persistent compilation cache, kept inside the test session (it also makes reruns fast).
+    os.environ["MJXSWEEP_CACHE_DIR"] = str(tmp_path_factory.mktemp("jax_cache"))
+
+
+def run_cli(*args, env=None, check=True):
+    proc = subprocess.run([sys.executable, "-m", "mjxsweep", *args], capture_output=True, text=True,
+                          env={**os.environ, **(env or {})}, timeout=600)
+    if check and proc.returncode != 0:
+        raise AssertionError(f"exit {proc.returncode}\n{proc.stdout}\n{proc.stderr}")
+    return proc
+
+
+@pytest.mark.parametrize("flags,field,fragment", [
+    (["--lam", "0,1.5"], "lam", "0 <= lam <= 1"),
+    (["--delay-ms=-5,0"], "delay_ms", "0 <= delay_ms"),
+    (["--delay-ms", "nan"], "delay_ms", "finite"),
+    (["--freq-hz", "0"], "freq_hz", "0 < freq_hz"),
+    (["--freq-hz", "2000"], "freq_hz", "physics rate"),
+    (["--duty", "25"], "duty", "0.25 not 25"),
+    (["--duty", "0"], "duty", "0 < duty"),
+    (["--lam", ""], "lam", "empty"),
+    (["--lam", "a:b"], "lam", "cannot parse"),
+    (["--duration=-1"], "duration_s", "0.1 .. 600"),
+    (["--delay-ms", "0,2500"], "delay_ms", "1000"),
+])
+def test_bad_flags_give_one_line_and_exit_2(flags, field, fragment, capsys, tmp_path):
+    assert main(["sweep", *flags, "--out", str(tmp_path / "x.h5")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and field in err and fragment in err, err
+    assert "Traceback" not in err
+
+
+def test_toml_config_unknown_key_suggests(tmp_path, capsys):
+    cfg = tmp_path / "c.toml"
+    cfg.write_text("lamda = [0.0, 1.0]\n")
+    assert main(["sweep", "--config", str(cfg), "--out", str(tmp_path / "x.h5")]) == 2
+    assert "did you mean 'lam'" in capsys.readouterr().err
+
+
+def test_toml_bad_value_and_malformed_file(tmp_path, capsys):
+    cfg = tmp_path / "c.toml"
+    cfg.write_text("duty = [0.5, 1.5]\n")
+    assert main(["sweep", "--config", str(cfg)]) == 2
+    assert "duty" in capsys.readouterr().err
+    cfg.write_text("duty = [0.5, \n")
+    assert main(["sweep", "--config", str(cfg)]) == 2
+    assert "not valid TOML" in capsys.readouterr().err
+
+
+def test_missing_model_file(tmp_path, capsys):
+    cfg = tmp_path / "c.toml"
+    cfg.write_text('model = "nowhere.xml"\n')
+    assert main(["sweep", "--config", str(cfg)]) == 2
+    assert "model" in capsys.readouterr().err
+
+
+def test_unwritable_output_is_refused_before_compile(tmp_path, capsys):
+    (tmp_path / "file").write_text("x")
+    assert main(["sweep", "--out", str(tmp_path / "file" / "out.h5")]) == 2
+    assert "out:" in capsys.readouterr().err
+
+
+def test_existing_foreign_file_is_not_overwritten(tmp_path, capsys):
+    out = tmp_path / "leg.h5"
+    out.write_text("not mine")
+    assert main(["sweep", *TINY, "--out", str(out)]) == 2
+    assert "not an HDF5 file" in capsys.readouterr().err and out.read_text() == "not mine"
+
+
+@pytest.fixture(scope="module")
+def cli_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("cli") / "leg.h5"
+    proc = run_cli("sweep", *TINY, "--out", str(out), "--chunk", "4")
+    return out, proc
+
+
+def test_sweep_command_writes_file_figures_and_summary(cli_run):
+    out, proc = cli_run
+    assert out.is_file() and not out.with_name(out.name + ".partial").exists()
+    assert not out.with_name(out.name + ".tmp").exists()
+    for suffix in ("_map.png", "_panels.png", "_trajectories.png"):
+        assert out.with_name(out.stem + suffix).is_file()
+    assert "12 configurations" in proc.stdout and "viable share" in proc.stdout and "compile" in proc.stdout
+
+
+def test_file_layout_and_xarray(cli_run):
+    xr = pytest.importorskip("xarray")
+    out, _ = cli_run
+    with xr.open_dataset(out, engine="h5netcdf") as ds:
+        assert ds["viable"].dims == ("lam", "delay_s", "freq_hz", "duty")
+        assert ds["viable"].dtype == bool
+        np.testing.assert_allclose(ds["delay_s"].values, [0.0, 0.04])
+        assert ds["settling_time_s"].attrs["units"] == "s"
+        assert json.loads(ds["status"].attrs["codes"])["3"] == "diverged"
+        cfg = json.loads(ds.attrs["config"])
+        assert cfg["lam"] == [0.0, 0.5, 1.0]
+        assert "jax" in json.loads(ds.attrs["versions"]) and "compile_s" in json.loads(ds.attrs["timings"])
+    with h5py.File(out) as fh:
+        assert fh["viable"].dims[1][0].name == "/delay_s"
+        assert fh["reference"].attrs["final_height_m"] > 0.3
+
+
+def test_plot_command_redraws(cli_run, tmp_path):
+    out, _ = cli_run
+    proc = run_cli("plot", str(out), "--out-dir", str(tmp_path))
+    assert len(list(tmp_path.glob("*.png"))) == 3, proc.stdout
+
+
+def test_resume_after_kill_gives_identical_file(cli_run, tmp_path):
+    full, _ = cli_run
+    out = tmp_path / "leg.h5"
+    killed = run_cli("sweep", *TINY, "--out", str(out), "--chunk", "4", env={"MJXSWEEP_KILL_AFTER_CHUNK": "1"},
+                     check=False)
+    assert killed.returncode == -9 and not out.exists()
+    with h5py.File(out.with_name(out.name + ".partial")) as fh:
+        done = fh["done"][...]
+        assert 0 < done.sum() < done.size
+    resumed = run_cli("sweep", *TINY, "--out", str(out), "--chunk", "4", "--resume", "--no-plots")
+    assert "12 configurations" in resumed.stdout
+    with h5py.File(full) as a, h5py.File(out) as b:
+        assert a.attrs["config_digest"] == b.attrs["config_digest"]
+        for name in ("settling_time_s", "final_height_m", "viable", "status", "motor_energy_j", "peak_grf_n"):
+            np.testing.assert_array_equal(a[name][...], b[name][...])
+        np.testing.assert_array_equal(a["trajectories/hip_height_m"][...], b["trajectories/hip_height_m"][...])
+
+
+def test_resume_refuses_other_config(tmp_path, capsys):
+    out = tmp_path / "leg.h5"
+    run_cli("sweep", *TINY, "--out", str(out), "--chunk", "4", env={"MJXSWEEP_KILL_AFTER_CHUNK": "0"}, check=False)
+    other = [*TINY[:-1], "0.9"]  # another duration: another grid's results
+    assert main(["sweep", *other, "--out", str(out), "--resume"]) == 2
+    assert "belongs to another config" in capsys.readouterr().err
