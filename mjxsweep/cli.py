@@ -13,6 +13,9 @@ AXIS_FLAGS = {"lam": "--lam", "delay_ms": "--delay-ms", "freq_hz": "--freq-hz", 
 
 
 def _add_sweep_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--preset", choices=("paper", "dense"), default="paper",
+                   help="named grid: the paper's 4725 configurations, or 'dense' (λ 0.01 × 1 ms × 15 rates × 10 duties "
+                        "= 1 075 650); --config and flags override it")
     p.add_argument("--config", metavar="FILE.toml", help="TOML file with any config keys (lam, delay_ms, freq_hz, duty, "
                    "duration_s, ...); flags override it")
     p.add_argument("--lam", metavar="SPEC", help="passive ratio λ in [0, 1]: a list 0,0.5,1 or start:stop:step "
@@ -24,12 +27,16 @@ def _add_sweep_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--duration", type=float, metavar="S", help="simulated time after release in s (default 2)")
     p.add_argument("--chunk", type=int, metavar="N", help="configurations per device call (default: automatic)")
     p.add_argument("--device", choices=("cpu", "gpu"), help="JAX device (default: the GPU when JAX sees one)")
+    p.add_argument("--backend", choices=("auto", "mjx", "native"), default="auto",
+                   help="simulator: MJX (JAX; GPU or CPU) or native MuJoCo C (CPU, threads); auto = the fastest measured "
+                        "for the device (native on a CPU, mjx on a GPU)")
 
 
 def _config_from_args(args: argparse.Namespace):
-    from .config import load_toml, make_config, parse_spec
+    from .config import PRESETS, load_toml, make_config, parse_spec
 
-    overrides = load_toml(args.config) if args.config else {}
+    overrides = dict(PRESETS[args.preset])
+    overrides.update(load_toml(args.config) if args.config else {})
     for key, flag in AXIS_FLAGS.items():
         text = getattr(args, key)
         if text is not None:
@@ -48,21 +55,27 @@ def _summary(result: dict) -> str:
 
     cfg = result["config"]
     t = result["timings"]
+    n_run = result.get("n_run", cfg.n_configs)
+    shard = result.get("shard")
     lines = [
         f"grid        {' x '.join(map(str, cfg.grid_shape))} = {cfg.n_configs} configurations, "
-        f"{cfg.duration_s:g} s at {cfg.timestep_s * 1e3:g} ms ({cfg.n_steps} steps)",
-        f"device      {result['device']}, chunk {result['chunk_size']} x {result['n_chunks']}",
+        f"{cfg.duration_s:g} s at {cfg.timestep_s * 1e3:g} ms ({cfg.n_steps} steps)"
+        + (f"; shard {shard[0]}/{shard[1]}: {n_run} of them" if shard else ""),
+        f"device      {result['device']}, backend {result['backend']}, chunk {result['chunk_size']} x {result['n_chunks']}",
         f"compile     {t.get('compile_s', 0.0):.2f} s",
-        f"run         {t.get('run_s', 0.0):.2f} s  ({cfg.n_configs * cfg.n_steps / max(t.get('run_s', 1e-9), 1e-9):.3g} "
+        f"run         {t.get('run_s', 0.0):.2f} s  ({n_run * cfg.n_steps / max(t.get('run_s', 1e-9), 1e-9):.3g} "
         f"configuration-steps/s)",
         f"output      {result['path']}",
-        "viable share (rows: duty, columns: frequency in Hz)",
     ]
+    status = np.bincount(np.asarray(result["metrics"]["status"], int), minlength=4)
+    if shard:
+        lines.append(f"status      ok {status[0]}, not settled {status[1]}, fell {status[2]}, diverged {status[3]}")
+        return "\n".join(lines)
+    lines.append("viable share (rows: duty, columns: frequency in Hz)")
     share = viable_share(cfg, result["metrics"]["viable"])
     lines.append("  duty " + "".join(f"{f:>9g}" for f in cfg.freq_hz))
     for j, d in enumerate(cfg.duty):
         lines.append(f"  {d:4.0%} " + "".join(f"{share[i, j]:9.1%}" for i in range(len(cfg.freq_hz))))
-    status = np.bincount(np.asarray(result["metrics"]["status"], int), minlength=4)
     lines.append(f"status      ok {status[0]}, not settled {status[1]}, fell {status[2]}, diverged {status[3]}")
     return "\n".join(lines)
 
@@ -71,16 +84,44 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     config = _config_from_args(args)
     from .storage import check_writable
 
-    check_writable(Path(args.out), force=args.force or args.resume)  # before any compile
+    shard = _parse_shard(args.shard)
+    if not args.dry_run:
+        check_writable(Path(args.out), force=args.force or args.resume)  # before any compile
     _setup_jax(args.device)
     from .plots import plot_file
-    from .sweep import sweep_to_file
+    from .sweep import dry_run_report, sweep_to_file
 
-    result = sweep_to_file(config, args.out, device=args.device, resume=args.resume, force=args.force,
-                           progress=not args.quiet)
+    if args.dry_run:
+        print(dry_run_report(config, device=args.device, backend=args.backend, n_devices=args.n_devices, shard=shard))
+        return 0
+    result = sweep_to_file(config, args.out, device=args.device, backend=args.backend, resume=args.resume,
+                           force=args.force, progress=not args.quiet, n_devices=args.n_devices, shard=shard)
     print(_summary(result))
-    if not args.no_plots:
+    if not args.no_plots and shard is None:
         for p in plot_file(result["path"]):
+            print(f"figure      {p}")
+    return 0
+
+
+def _parse_shard(text: str | None) -> tuple[int, int] | None:
+    if text is None:
+        return None
+    try:
+        i, n = (int(x) for x in text.split("/"))
+    except ValueError:
+        raise ValueError(f"shard: {text!r} is not of the form i/N (e.g. 0/4)") from None
+    return i, n
+
+
+def cmd_merge(args: argparse.Namespace) -> int:
+    from .storage import merge_shards
+
+    path = merge_shards(args.shards, args.out, force=args.force)
+    print(f"merged {len(args.shards)} shards into {path}")
+    if not args.no_plots:
+        from .plots import plot_file
+
+        for p in plot_file(path):
             print(f"figure      {p}")
     return 0
 
@@ -165,7 +206,19 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--force", action="store_true", help="overwrite an existing output file")
     p.add_argument("--no-plots", action="store_true", help="skip the figures")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--dry-run", action="store_true", help="print the grid size, chunk plan, memory and time estimates; "
+                   "run nothing")
+    p.add_argument("--shard", metavar="i/N", help="compute only shard i of N of the grid (0-based) into OUT; join the "
+                   "shard files with `mjxsweep merge`")
+    p.add_argument("--n-devices", type=int, metavar="N", help="shard each chunk over the first N devices of the "
+                   "platform (default: all visible)")
     p.set_defaults(func=cmd_sweep)
+    p = sub.add_parser("merge", help="join the shard files of one grid (from `sweep --shard i/N`) into one file")
+    p.add_argument("shards", nargs="+", help="shard files")
+    p.add_argument("--out", default="outputs/leg_sweep.h5", help="merged HDF5 output path")
+    p.add_argument("--force", action="store_true", help="overwrite an existing output file")
+    p.add_argument("--no-plots", action="store_true", help="skip the figures")
+    p.set_defaults(func=cmd_merge)
     p = sub.add_parser("plot", help="redraw the figures of a results file")
     p.add_argument("file", help="a finished mjxsweep HDF5 file")
     p.add_argument("--out-dir", help="where to write the PNGs (default: next to the file)")

@@ -43,7 +43,7 @@ class SweepConfig:
     timestep_s: float = 0.001  # physics step; delays and control periods are rounded to whole steps
     min_on_ms: float = 1.0  # shortest motor window: a = max(min_on, duty / f)
     k_total: float = K_TOTAL_PAPER  # Nm/rad, passive + active knee stiffness
-    knee_rest_deg: float = 20.62  # spring rest angle q_d (knee flexion), calibrated by `mjxsweep calibrate`
+    knee_rest_deg: float = 20.46  # spring rest angle q_d (knee flexion), calibrated by `mjxsweep calibrate`
     drop_height_m: float = 0.425  # hip height at release
     torque_limit_nm: float = 2.7  # motor torque bound at the joint (Solo: 9:1 belt, 0.025 Nm/A, 12 A)
     settle_band: float = 0.02  # half-width of the settling band, fraction of (drop height - reference final height)
@@ -70,6 +70,19 @@ class SweepConfig:
 
 
 AXES = ("lam", "delay_ms", "freq_hz", "duty")
+
+# Named grids. 'dense': λ step 0.01 × delay 1 ms × 15 frequencies 20–1000 Hz (roughly log-spaced, each a whole
+# number of 1 ms steps) × duty 10–100 % = 101 × 71 × 15 × 10 = 1 075 650 configurations.
+_DENSE_PERIODS_MS = (50, 40, 32, 25, 20, 16, 12, 10, 8, 6, 5, 4, 3, 2, 1)
+PRESETS: dict[str, dict[str, Any]] = {
+    "paper": {},
+    "dense": {
+        "lam": tuple(round(0.01 * i, 10) for i in range(101)),
+        "delay_ms": tuple(float(i) for i in range(71)),
+        "freq_hz": tuple(1000.0 / p for p in _DENSE_PERIODS_MS),
+        "duty": tuple(round(0.1 * i, 10) for i in range(1, 11)),
+    },
+}
 FIELDS = {f.name: f for f in dataclasses.fields(SweepConfig)}
 
 

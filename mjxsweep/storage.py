@@ -91,23 +91,28 @@ def check_writable(path: Path, force: bool) -> None:
 
 
 def describe_file(path: Path) -> str:
-    """'a finished mjxsweep file', 'a foreign file' or 'not an HDF5 file'."""
+    """'a finished mjxsweep file', 'an mjxsweep shard file', 'a half-written mjxsweep file', 'a foreign HDF5 file'
+    or 'not an HDF5 file'."""
     try:
         with h5py.File(path, "r") as fh:
-            return "a finished mjxsweep file" if fh.attrs.get("format") == FORMAT else "a foreign HDF5 file"
+            fmt = fh.attrs.get("format")
     except OSError:
         return "not an HDF5 file"
+    return {FORMAT: "a finished mjxsweep file", FORMAT + "+shard": "an mjxsweep shard file",
+            FORMAT + "+partial": "a half-written mjxsweep file"}.get(fmt, "a foreign HDF5 file")
 
 
 class PartialWriter:
     """The `.partial` file of a running sweep: flat metric datasets, a `done` mask, the reference, trajectories."""
 
-    def __init__(self, path: Path, config: SweepConfig, *, resume: bool):
+    def __init__(self, path: Path, config: SweepConfig, *, resume: bool, shard: tuple[int, int] | None = None):
         self.path = Path(path)
         self.partial = partial_path(self.path)
         self.config = config
+        self.shard = shard
         n = config.n_configs
         digest = config_digest(config)
+        shard_text = "" if shard is None else f"{shard[0]}/{shard[1]}"
         if resume and self.partial.exists():
             try:
                 self.fh = h5py.File(self.partial, "r+")
@@ -117,6 +122,10 @@ class PartialWriter:
                 self.fh.close()
                 raise StorageError(f"resume: {self.partial} is not an mjxsweep partial file")
             theirs = self.fh.attrs.get("config_digest")
+            if self.fh.attrs.get("shard", "") != shard_text:
+                self.fh.close()
+                raise StorageError(f"resume: {self.partial} is shard {self.fh.attrs.get('shard') or 'none'!s}, not "
+                                   f"{shard_text or 'the whole grid'}")
             if theirs != digest:
                 self.fh.close()
                 raise StorageError(f"resume: {self.partial} belongs to another config (digest {theirs} != {digest}); "
@@ -129,6 +138,7 @@ class PartialWriter:
         self.fh.attrs["config_digest"] = digest
         self.fh.attrs["config"] = json.dumps(config.to_dict())
         self.fh.attrs["start_time"] = now()
+        self.fh.attrs["shard"] = shard_text
         self.fh.create_dataset("done", shape=(n,), dtype=bool, fillvalue=False)
         self.fh.create_group("metrics")
         self.fh.create_group("trajectories")
@@ -180,7 +190,12 @@ class PartialWriter:
         self.fh.close()
 
     def finalize(self, attrs: dict[str, Any], traj_dt_s: float, out_path: Path | None = None) -> Path:
-        """Write the finished file next to the target, rename it into place, delete the partial file."""
+        """Write the finished file next to the target, rename it into place, delete the partial file.
+
+        A shard's partial file is itself the shard file: it is stamped and renamed into place.
+        """
+        if self.shard is not None:
+            return self._finalize_shard(attrs, traj_dt_s, Path(out_path or self.path))
         if not self.done.all():
             raise StorageError(f"{self.partial}: {int((~self.done).sum())} configurations are not computed yet")
         metrics, traj = self.read_all()
@@ -191,6 +206,76 @@ class PartialWriter:
         write_results(target, self.config, metrics, ref, traj, traj_dt_s, attrs)
         self.partial.unlink()
         return target
+
+
+    def _finalize_shard(self, attrs: dict[str, Any], traj_dt_s: float, target: Path) -> Path:
+        from .sweep import shard_range
+
+        lo, hi = shard_range(self.config.n_configs, self.shard)
+        if not self.done[lo:hi].all():
+            raise StorageError(f"{self.partial}: shard {self.shard[0]}/{self.shard[1]} is not complete")
+        provenance = {"versions": versions(), "git_commit": git_commit(), "end_time": now(), "traj_dt_s": traj_dt_s,
+                      **attrs}
+        for k, v in provenance.items():
+            self.fh.attrs[k] = json.dumps(v) if isinstance(v, (dict, list)) else v
+        self.fh.attrs["format"] = FORMAT + "+shard"
+        self.close()
+        os.replace(self.partial, target)
+        return target
+
+
+def merge_shards(paths: list[str | Path], out: str | Path, force: bool = False) -> Path:
+    """Join shard files of one grid (same config, all N shards, disjoint) into one finished results file."""
+    out = Path(out)
+    check_writable(out, force=force)
+    if not paths:
+        raise StorageError("merge: no shard files given")
+    config = None
+    metrics: dict[str, np.ndarray] = {}
+    covered = None
+    traj: dict[int, np.ndarray] = {}
+    reference = None
+    seen: dict[int, str] = {}
+    times: list[dict] = []
+    for path in map(Path, paths):
+        if not path.is_file():
+            raise StorageError(f"merge: {path} does not exist")
+        kind = describe_file(path)
+        if kind != "an mjxsweep shard file":
+            raise StorageError(f"merge: {path} is {kind}, not an mjxsweep shard file")
+        with h5py.File(path, "r") as fh:
+            cfg = SweepConfig(**{k: tuple(v) if isinstance(v, list) else v
+                                 for k, v in json.loads(fh.attrs["config"]).items()})
+            i, n = map(int, str(fh.attrs["shard"]).split("/"))
+            if config is None:
+                config, count = cfg, n
+                covered = np.zeros(cfg.n_configs, bool)
+            elif config_digest(cfg) != config_digest(config):
+                raise StorageError(f"merge: {path} belongs to another grid or config than {paths[0]}")
+            elif n != count:
+                raise StorageError(f"merge: {path} is shard {i}/{n}, but {paths[0]} is one of {count}")
+            if i in seen:
+                raise StorageError(f"merge: shard {i}/{n} given twice ({seen[i]} and {path})")
+            seen[i] = str(path)
+            done = fh["done"][...]
+            if (done & covered).any():
+                raise StorageError(f"merge: {path} overlaps another shard")
+            for k in METRICS:
+                if k in fh["metrics"]:
+                    arr = metrics.setdefault(k, np.zeros(cfg.n_configs, fh["metrics"][k].dtype))
+                    arr[done] = fh["metrics"][k][...][done]
+            covered |= done
+            traj.update({int(k): v[...] for k, v in fh["trajectories"].items()})
+            if reference is None and "reference" in fh:
+                g = fh["reference"]
+                reference = {"metrics": {k: g.attrs[k] for k in g.attrs}, "heights": g["hip_height_m"][...]}
+            traj_dt = float(fh.attrs["traj_dt_s"])
+            times.append({"shard": f"{i}/{n}", "device": fh.attrs.get("device", ""),
+                          "timings": json.loads(fh.attrs.get("timings", "{}"))})
+    missing = sorted(set(range(count)) - set(seen))
+    if missing or not covered.all():
+        raise StorageError(f"merge: shards {missing} of {count} are missing")
+    return write_results(out, config, metrics, reference, traj, traj_dt, {"merged_from": times, "device": "merged"})
 
 
 def write_results(path: Path, config: SweepConfig, metrics: dict[str, np.ndarray], reference: dict[str, Any] | None,
@@ -250,7 +335,8 @@ def read_results(path: str | Path) -> dict[str, Any]:
         raise StorageError(f"file: {path} does not exist")
     kind = describe_file(path)
     if kind != "a finished mjxsweep file":
-        raise StorageError(f"file: {path} is {kind}, not a finished mjxsweep sweep")
+        hint = "; join shards with `mjxsweep merge`" if "shard" in kind else ""
+        raise StorageError(f"file: {path} is {kind}, not a finished mjxsweep sweep{hint}")
     with h5py.File(path, "r") as fh:
         out: dict[str, Any] = {"axes": {n: fh[n][...] for n in DIMS},
                                "metrics": {n: fh[n][...] for n in METRICS if n in fh},

@@ -27,7 +27,9 @@ from .metrics import METRICS, Criteria
 from .model import LegLayout, initial_qpos, leg_layout, load_model
 from .rollout import LegParams, RunOutput, RunSpec, rollout, run_metrics
 
-MAX_TRAJ_PER_CHUNK = 64  # static number of trajectory rows a chunk can return
+BACKENDS = ("mjx", "native")
+MAX_TRAJ_PER_CHUNK = 64
+TRAJ_STRIDE = 10  # kept trajectories are decimated to every 10th physics step  # static number of trajectory rows a chunk can return
 CPU_MAX_CHUNK = 8192
 GPU_MAX_CHUNK = 262_144
 
@@ -114,24 +116,44 @@ def auto_chunk_limit(device: jax.Device, n_steps: int) -> int:
     return int(max(1024, min(GPU_MAX_CHUNK, 0.5 * free // bytes_per_config(n_steps))))
 
 
-def chunk_plan(total_rows: int, chunk: int, limit: int) -> ChunkPlan:
-    """Equal chunks of at most `chunk` (or `limit` when chunk = 0) rows, so the padding of the last one is small."""
+def chunk_plan(total_rows: int, chunk: int, limit: int, multiple: int = 1) -> ChunkPlan:
+    """Equal chunks of at most `chunk` (or `limit` when chunk = 0) rows, so the padding of the last one is small.
+
+    The size is rounded up to a multiple of `multiple` (the device count), and of 8 when automatic.
+    """
     cap = chunk or limit
     n = -(-total_rows // cap)
     size = -(-total_rows // n)
-    if not chunk:
-        size = min(cap, -(-size // 8) * 8)  # a multiple of 8: friendlier shapes, few distinct compiles
+    step = multiple * (1 if chunk else 8)  # multiples of 8: friendlier shapes, few distinct compiles
+    size = -(-size // step) * step
     return ChunkPlan(total_rows=total_rows, chunk_size=size)
 
 
-def pick_device(name: str | None) -> jax.Device:
-    """'cpu', 'gpu' or None (JAX's default: the GPU when one is visible)."""
-    if name is None:
-        return jax.devices()[0]
+def plan_for(config: SweepConfig, devices: list[jax.Device], n_rows: int | None = None) -> ChunkPlan:
+    """The chunk plan over the λ = 1 reference row plus `n_rows` configurations (default: the whole grid).
+
+    With several devices the chunk is a multiple of their number and the memory limit applies per device.
+    """
+    n_rows = config.n_configs if n_rows is None else n_rows
+    limit = auto_chunk_limit(devices[0], config.n_steps) * len(devices)
+    return chunk_plan(n_rows + 1, config.chunk, limit, multiple=len(devices))
+
+
+def pick_devices(name: str | None, n_devices: int | None = None) -> list[jax.Device]:
+    """Devices of one platform: 'cpu', 'gpu' or None (JAX's default: the GPUs when visible); the first n or all."""
     try:
-        return jax.devices(name)[0]
+        devs = jax.devices() if name is None else jax.devices(name)
     except RuntimeError:
         raise ValueError(f"device: no {name!r} device is visible to JAX (available: {jax.devices()[0].platform})") from None
+    if n_devices is not None:
+        if not 1 <= n_devices <= len(devs):
+            raise ValueError(f"n_devices: {n_devices} is out of range; allowed: 1 .. {len(devs)} ({devs[0].platform})")
+        devs = devs[:n_devices]
+    return devs
+
+
+def pick_device(name: str | None) -> jax.Device:
+    return pick_devices(name)[0]
 
 
 def default_trajectory_rows(config: SweepConfig) -> np.ndarray:
@@ -165,36 +187,68 @@ class SweepResult:
     device: str
     timings: dict[str, float]
     chunk_size: int
+    backend: str = "mjx"
 
 
-def _grid_params(config: SweepConfig, grid: FlatGrid, rows: np.ndarray) -> LegParams:
-    """LegParams for extended rows (0 = reference: λ = 1, no delay, every step)."""
-    g = np.maximum(rows - 1, 0)
+def _grid_params(config: SweepConfig, grid: FlatGrid, rows: np.ndarray, lo: int = 0) -> LegParams:
+    """LegParams for extended rows: row 0 = the reference (λ = 1, no delay, every step), row r = flat index lo + r − 1."""
+    g = np.maximum(rows - 1, 0) + lo
     ref = rows == 0
     return leg_params(config, np.where(ref, 1.0, grid.lam[g]), np.where(ref, 0, grid.delay_steps[g]),
                       np.where(ref, 1, grid.period_steps[g]), np.where(ref, 1, grid.on_steps[g]))
 
 
-def iter_chunks(config: SweepConfig, *, device: jax.Device, traj_flat: np.ndarray, skip: set[int] = frozenset(),
-                reference_final_m: float | None = None, timings: dict | None = None) -> Iterator[ChunkResult]:
-    """Simulate the grid chunk by chunk (skipping the chunk indices in `skip`); yield each finished chunk.
+def make_backend(config: SweepConfig, grid: FlatGrid, plan: ChunkPlan, backend: str, devices: list[jax.Device]):
+    """A callable LegParams (chunk,) -> RunOutput for the chosen backend, and its static RunSpec.
+
+    'mjx' compiles the vmapped rollout for the chunk size here (timed as compile); with several devices the
+    configuration axis is sharded over a 1-D mesh ('batch') and the model is replicated. 'native' runs MuJoCo C.
+    """
+    if backend == "native":
+        from .native import NativeBackend
+
+        native = NativeBackend(config, grid.history_len)
+        return native, native.spec
+    sim = prepare(config, grid.history_len, devices[0])
+    mesh = jax.sharding.Mesh(np.array(devices), ("batch",))
+    batch = jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec("batch"))
+    replicated = jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec())
+    model, data0 = jax.device_put((sim.model, sim.data0), replicated)
+    place = lambda params: jax.device_put(params, batch)
+    proto = place(_grid_params(config, grid, np.arange(plan.chunk_size) % plan.total_rows))
+    exe = simulate_chunk.lower(model, data0, proto, sim.spec).compile()
+    return (lambda params: exe(model, data0, place(params))), sim.spec
+
+
+def resolve_backend(name: str | None, device: jax.Device) -> str:
+    """'auto' -> the fastest measured for the device (BENCHMARKS.md): MuJoCo C on a CPU, MJX on a GPU."""
+    if name in (None, "auto"):
+        return "native" if device.platform == "cpu" else "mjx"
+    if name not in BACKENDS:
+        raise ValueError(f"backend: {name!r} is not one of {', '.join(BACKENDS)}, auto")
+    if name == "native" and device.platform != "cpu":
+        raise ValueError("backend: 'native' (MuJoCo C) runs on the CPU; use --device cpu or --backend mjx")
+    return name
+
+
+def iter_chunks(config: SweepConfig, *, devices: list[jax.Device], traj_flat: np.ndarray,
+                skip: set[int] = frozenset(), reference_final_m: float | None = None, timings: dict | None = None,
+                backend: str = "mjx", flat_range: tuple[int, int] | None = None) -> Iterator[ChunkResult]:
+    """Simulate grid configurations [lo, hi) (default: all) chunk by chunk, skipping chunk indices in `skip`.
 
     The reference is chunk 0's row 0; when chunk 0 is skipped (resume), `reference_final_m` must be given.
-    Chunk 0 also yields the reference as grid index −1.
+    Chunk 0 also yields the reference as grid index −1. Yielded start/stop are grid flat indices.
     """
     timings = timings if timings is not None else {}
     grid = flat_grid(config)
-    plan = chunk_plan(grid.size + 1, config.chunk, auto_chunk_limit(device, config.n_steps))
-    with jax.default_device(device):
-        sim = prepare(config, grid.history_len, device)
-        spec = sim.spec
-        traj_rows_ext = np.concatenate([[0], np.asarray(traj_flat, np.int64) + 1])
+    lo, hi = flat_range or (0, grid.size)
+    plan = plan_for(config, devices, hi - lo)
+    with jax.default_device(devices[0]):
+        traj_flat = np.asarray(traj_flat, np.int64)
+        traj_flat = traj_flat[(traj_flat >= lo) & (traj_flat < hi)]
+        traj_rows_ext = np.concatenate([[0], traj_flat - lo + 1])
         t0 = time.perf_counter()
-        proto = _grid_params(config, grid, np.arange(plan.chunk_size) % plan.total_rows)
-        sim_exe = simulate_chunk.lower(sim.model, sim.data0, proto, spec).compile()
-        proto_out = jax.eval_shape(lambda p: simulate_chunk(sim.model, sim.data0, p, spec), proto)
-        crit0 = Criteria(jnp.float32(0), jnp.float32(0), jnp.float32(0))
-        sum_exe = summarize_chunk.lower(proto_out, crit0, jnp.zeros(MAX_TRAJ_PER_CHUNK, jnp.int32), spec).compile()
+        run, spec = make_backend(config, grid, plan, backend, devices)
         timings["compile_s"] = timings.get("compile_s", 0.0) + time.perf_counter() - t0
         criteria = None
         if reference_final_m is not None:
@@ -206,7 +260,7 @@ def iter_chunks(config: SweepConfig, *, device: jax.Device, traj_flat: np.ndarra
             rows = np.arange(start, start + plan.chunk_size)
             rows = np.where(rows < stop, rows, stop - 1)  # pad the last chunk by repeating its last row
             t1 = time.perf_counter()
-            out = sim_exe(sim.model, sim.data0, _grid_params(config, grid, rows))
+            out = run(_grid_params(config, grid, rows, lo))
             if criteria is None:
                 if i != 0:
                     raise ValueError("the reference run (chunk 0) must be done first, or its final height given")
@@ -217,17 +271,18 @@ def iter_chunks(config: SweepConfig, *, device: jax.Device, traj_flat: np.ndarra
                 raise ValueError(f"trajectories: at most {MAX_TRAJ_PER_CHUNK} kept trajectories per chunk")
             sel = np.zeros(MAX_TRAJ_PER_CHUNK, np.int32)
             sel[:local.size] = traj_rows_ext[local] - start
-            metrics, traj = sum_exe(out, criteria, jnp.asarray(sel))
+            metrics, traj = summarize_chunk(out, criteria, jnp.asarray(sel), spec)
             metrics = {k: np.asarray(v)[: stop - start] for k, v in metrics.items()}
             traj = np.asarray(traj)
             timings["last_chunk_s"] = time.perf_counter() - t1
             timings["run_s"] = timings.get("run_s", 0.0) + timings["last_chunk_s"]
-            keep = {int(traj_rows_ext[j]) - 1: traj[n] for n, j in enumerate(local)}
+            keep = {int(traj_rows_ext[j]) - 1 + lo if j else -1: traj[n] for n, j in enumerate(local)}
             if start == 0:  # peel off the reference row
                 ref_metrics = {k: v[:1] for k, v in metrics.items()}
                 yield ChunkResult(index=-1, start=-1, stop=0, metrics=ref_metrics, trajectories={-1: keep.pop(-1)})
                 metrics = {k: v[1:] for k, v in metrics.items()}
-            yield ChunkResult(index=i, start=max(start - 1, 0), stop=stop - 1, metrics=metrics, trajectories=keep)
+            yield ChunkResult(index=i, start=lo + max(start - 1, 0), stop=lo + stop - 1, metrics=metrics,
+                              trajectories=keep)
 
 
 def _criteria(config: SweepConfig, reference_final_m: float) -> Criteria:
@@ -236,39 +291,77 @@ def _criteria(config: SweepConfig, reference_final_m: float) -> Criteria:
                     min_final_height_m=jnp.float32(config.min_final_height_m))
 
 
-def run_sweep(config: SweepConfig, *, device: str | None = None, progress: bool = True,
-              trajectories: np.ndarray | None = None,
-              on_chunk: Callable[[ChunkResult], None] | None = None) -> SweepResult:
-    """Run the whole grid in memory and return flat metrics (the CLI streams chunks to HDF5 instead)."""
-    dev = pick_device(device)
+def run_sweep(config: SweepConfig, *, device: str | None = None, backend: str = "mjx", progress: bool = True,
+              trajectories: np.ndarray | None = None, n_devices: int | None = None) -> SweepResult:
+    """Run the whole grid in memory and return flat metrics (the CLI streams chunks to HDF5 instead).
+
+    backend: 'mjx' (default here, any device), 'native' (MuJoCo C, CPU) or 'auto'. n_devices: how many devices
+    of the platform to shard over (default: all visible).
+    """
+    from tqdm import tqdm
+
+    devs = pick_devices(device, n_devices)
+    backend = resolve_backend(backend, devs[0])
     traj_flat = default_trajectory_rows(config) if trajectories is None else np.asarray(trajectories, np.int64)
     timings: dict[str, float] = {}
-    flat = {name: None for name in METRICS}
+    flat: dict[str, np.ndarray] = {}
     reference: dict[str, float] = {}
     ref_traj = np.zeros(0)
     kept: dict[int, np.ndarray] = {}
-    from tqdm import tqdm
-
-    plan_rows = config.n_configs
-    with tqdm(total=plan_rows, unit="cfg", disable=not progress, desc="sweep") as bar:
-        for chunk in iter_chunks(config, device=dev, traj_flat=traj_flat, timings=timings):
+    with tqdm(total=config.n_configs, unit="cfg", disable=not progress, desc="sweep") as bar:
+        for chunk in iter_chunks(config, devices=devs, traj_flat=traj_flat, timings=timings, backend=backend):
             if chunk.index == -1:
                 reference = {k: v[0].item() for k, v in chunk.metrics.items()}
                 ref_traj = chunk.trajectories[-1]
                 continue
             for k, v in chunk.metrics.items():
-                if flat[k] is None:
-                    flat[k] = np.empty(config.n_configs, v.dtype)
-                flat[k][chunk.start:chunk.stop] = v
+                flat.setdefault(k, np.empty(config.n_configs, v.dtype))[chunk.start:chunk.stop] = v
             kept.update(chunk.trajectories)
-            if on_chunk is not None:
-                on_chunk(chunk)
             bar.update(chunk.stop - chunk.start)
-    grid_rows = config.n_configs + 1
-    size = chunk_plan(grid_rows, config.chunk, auto_chunk_limit(dev, config.n_steps)).chunk_size
     return SweepResult(config=config, metrics=flat, reference=reference, reference_trajectory=ref_traj,
-                       trajectories=kept, traj_dt_s=config.timestep_s * 10, device=describe_device(dev),
-                       timings=timings, chunk_size=size)
+                       trajectories=kept, traj_dt_s=config.timestep_s * TRAJ_STRIDE, device=describe_devices(devs),
+                       timings=timings, chunk_size=plan_for(config, devs).chunk_size, backend=backend)
+
+
+# Measured configuration-steps per second (BENCHMARKS.md), used only for --dry-run estimates.
+ESTIMATED_THROUGHPUT = {("cpu", "native"): 2.3e5, ("cpu", "mjx"): 1.4e5, ("gpu", "mjx"): 4.0e7}
+
+
+def dry_run_report(config: SweepConfig, *, device: str | None = None, backend: str = "auto",
+                   n_devices: int | None = None, shard: tuple[int, int] | None = None) -> str:
+    """What a sweep would do on this machine: grid, chunk plan, memory per chunk, estimated run time."""
+    devs = pick_devices(device, n_devices)
+    backend = resolve_backend(backend, devs[0])
+    lo, hi = shard_range(config.n_configs, shard)
+    plan = plan_for(config, devs, hi - lo)
+    rate = ESTIMATED_THROUGHPUT.get((devs[0].platform, backend), ESTIMATED_THROUGHPUT[("cpu", "mjx")]) * len(devs)
+    steps = plan.n_chunks * plan.chunk_size * config.n_steps
+    mem = plan.chunk_size * bytes_per_config(config.n_steps) / len(devs)
+    return "\n".join([
+        f"grid        {' x '.join(map(str, config.grid_shape))} = {config.n_configs} configurations"
+        + (f"; shard {shard[0]}/{shard[1]} = [{lo}, {hi})" if shard else ""),
+        f"horizon     {config.duration_s:g} s at {config.timestep_s * 1e3:g} ms = {config.n_steps} steps",
+        f"device      {describe_devices(devs)}, backend {backend}",
+        f"chunks      {plan.n_chunks} x {plan.chunk_size} configurations (row 0 of chunk 0 is the λ = 1 reference; "
+        f"{plan.n_chunks * plan.chunk_size - (hi - lo) - 1} padding rows)",
+        f"memory      ≈ {mem / 2**20:.0f} MiB per device per chunk ({bytes_per_config(config.n_steps)} B per configuration)",
+        f"estimate    ≈ {steps / rate:.1f} s of simulation at {rate:.3g} configuration-steps/s"
+        + (" (+ compile ≈ 10 s)" if backend == "mjx" else ""),
+    ])
+
+
+def shard_range(n_configs: int, shard: tuple[int, int] | None) -> tuple[int, int]:
+    """Flat index range [lo, hi) of shard i of N (contiguous, sizes differing by at most one)."""
+    if shard is None:
+        return 0, n_configs
+    i, n = shard
+    if not (1 <= n <= n_configs and 0 <= i < n):
+        raise ValueError(f"shard: {i}/{n} is out of range; allowed: i/N with 0 <= i < N <= {n_configs} (the grid size)")
+    return i * n_configs // n, (i + 1) * n_configs // n
+
+
+def describe_devices(devices: list[jax.Device]) -> str:
+    return describe_device(devices[0]) + (f" x {len(devices)}" if len(devices) > 1 else "")
 
 
 def describe_device(device: jax.Device) -> str:
@@ -279,40 +372,46 @@ def describe_device(device: jax.Device) -> str:
     return f"{device.platform} ({kind})"
 
 
-def sweep_to_file(config: SweepConfig, out: str | os.PathLike, *, device: str | None = None, resume: bool = False,
-                  force: bool = False, progress: bool = True, trajectories: np.ndarray | None = None) -> dict:
-    """Run the grid, streaming each chunk into `<out>.partial`; rename the finished file to `out`.
+def sweep_to_file(config: SweepConfig, out: str | os.PathLike, *, device: str | None = None, backend: str = "auto",
+                  resume: bool = False, force: bool = False, progress: bool = True,
+                  trajectories: np.ndarray | None = None, n_devices: int | None = None,
+                  shard: tuple[int, int] | None = None) -> dict:
+    """Run the grid (or shard i of N of it), streaming each chunk into `<out>.partial`; rename it to `out` when done.
 
-    With `resume`, chunks already marked done in the partial file are skipped. Returns a summary dict.
+    With `resume`, chunks already marked done in the partial file are skipped. A shard's file holds only its
+    configurations; `mjxsweep merge` joins the shard files. Returns a summary dict.
     """
     from tqdm import tqdm
 
-    from .storage import PartialWriter, StorageError, check_writable, now
+    from .storage import PartialWriter, StorageError, check_writable
 
     out = Path(out)
     check_writable(out, force=force or resume)
     if resume and not partial_path_exists(out):
         raise StorageError(f"resume: no partial file {out}.partial to resume from")
-    dev = pick_device(device)
+    lo, hi = shard_range(config.n_configs, shard)
+    devs = pick_devices(device, n_devices)
+    backend = resolve_backend(backend, devs[0])
     traj_flat = default_trajectory_rows(config) if trajectories is None else np.asarray(trajectories, np.int64)
-    writer = PartialWriter(out, config, resume=resume)
+    writer = PartialWriter(out, config, resume=resume, shard=shard)
     timings: dict[str, float] = {}
+    plan = plan_for(config, devs, hi - lo)
     try:
         done = writer.done
         ref = writer.reference
-        plan = chunk_plan(config.n_configs + 1, config.chunk, auto_chunk_limit(dev, config.n_steps))
         skip = set()
         if ref is not None:
             for i in range(plan.n_chunks):
                 start, stop = plan.rows(i)
-                if done[max(start - 1, 0):stop - 1].all():
+                if done[lo + max(start - 1, 0):lo + stop - 1].all():
                     skip.add(i)
-        todo = int((~done).sum())
+        todo = int((~done[lo:hi]).sum())
         started = time.perf_counter()
-        with tqdm(total=config.n_configs, initial=config.n_configs - todo, unit="cfg", disable=not progress,
-                  desc=f"sweep [{describe_device(dev)}]", dynamic_ncols=True) as bar:
-            chunks = iter_chunks(config, device=dev, traj_flat=traj_flat, skip=skip, timings=timings,
-                                 reference_final_m=None if ref is None else ref["metrics"]["final_height_m"])
+        with tqdm(total=hi - lo, initial=hi - lo - todo, unit="cfg", disable=not progress,
+                  desc=f"sweep [{describe_devices(devs)}, {backend}]", dynamic_ncols=True) as bar:
+            chunks = iter_chunks(config, devices=devs, traj_flat=traj_flat, skip=skip, timings=timings,
+                                 reference_final_m=None if ref is None else ref["metrics"]["final_height_m"],
+                                 backend=backend, flat_range=(lo, hi))
             for chunk in chunks:
                 if chunk.index == -1:
                     writer.write_reference(chunk.metrics, chunk.trajectories[-1])
@@ -320,18 +419,19 @@ def sweep_to_file(config: SweepConfig, out: str | os.PathLike, *, device: str | 
                 writer.write_chunk(chunk.start, chunk.stop, chunk.metrics, chunk.trajectories)
                 _maybe_abort_for_tests(chunk.index)
                 bar.update(chunk.stop - chunk.start)
-                bar.set_postfix_str(f"{(chunk.stop - chunk.start) / max(timings.get('last_chunk_s', 1e-9), 1e-9):.3g} cfg/s")
         timings["wall_s"] = time.perf_counter() - started
-        attrs = {"device": describe_device(dev), "timings": timings, "chunk_size": plan.chunk_size,
-                 "n_chunks": plan.n_chunks, "traj_stride_steps": 10}
+        attrs = {"device": describe_devices(devs), "backend": backend, "timings": timings,
+                 "chunk_size": plan.chunk_size, "n_chunks": plan.n_chunks, "traj_stride_steps": TRAJ_STRIDE}
         metrics, _ = writer.read_all()
-        path = writer.finalize(attrs, traj_dt_s=config.timestep_s * 10)
+        path = writer.finalize(attrs, traj_dt_s=config.timestep_s * TRAJ_STRIDE)
     except BaseException:
         if writer.fh.id.valid:
             writer.close()
         raise
-    return {"path": str(path), "device": describe_device(dev), "timings": timings, "chunk_size": plan.chunk_size,
-            "n_chunks": plan.n_chunks, "metrics": metrics, "config": config}
+    metrics = {k: v[lo:hi] for k, v in metrics.items()}
+    return {"path": str(path), "device": describe_devices(devs), "backend": backend, "timings": timings,
+            "chunk_size": plan.chunk_size, "n_chunks": plan.n_chunks, "metrics": metrics, "config": config,
+            "shard": shard, "n_run": hi - lo}
 
 
 def _maybe_abort_for_tests(chunk_index: int) -> None:
@@ -349,7 +449,7 @@ def partial_path_exists(out: Path) -> bool:
 
 
 def viable_share(config: SweepConfig, viable_flat: np.ndarray) -> np.ndarray:
-    """Share of viable configurations per (frequency, duty): shape (n_freq, n_duty)."""
+    """Share of viable configurations per (frequency, duty): shape (n_freq, n_duty) (full grids only)."""
     return np.asarray(viable_flat, bool).reshape(config.grid_shape).mean(axis=(0, 1))
 
 

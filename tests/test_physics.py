@@ -13,9 +13,10 @@ from mjxsweep.native import native_rollout
 from mjxsweep.sweep import simulate_points
 
 # (λ, delay ms, frequency Hz, duty) — stable landings of different kinds, and one that fails slowly
-POINTS = [(1.0, 0, 1000, 1.0), (0.5, 20, 50, 0.5), (0.0, 10, 1000, 1.0), (0.3, 30, 100, 0.25), (0.0, 50, 1000, 1.0)]
-TOL_SAME_M = 2e-4  # hip height, MJX float32 vs MuJoCo C float64, same solver settings (measured ≤ 0.09 mm)
-TOL_CONVERGED_M = 1.5e-3  # capped solver (2 CG iterations) vs MuJoCo C converged (measured ≤ 0.8 mm)
+POINTS = [(1.0, 0, 1000, 1.0), (0.5, 20, 50, 0.5), (0.0, 10, 1000, 1.0), (0.3, 30, 100, 0.25), (0.0, 50, 1000, 1.0),
+          (0.2, 0, 250, 0.25)]  # the last: a slow sag where a capped CG solver drifted by 9 mm
+TOL_SAME_M = 5e-5  # hip height, MJX float32 vs MuJoCo C float64, same solver settings (measured ≤ 0.005 mm)
+TOL_CONVERGED_M = 5e-5  # capped solver (2 Newton iterations) vs MuJoCo C converged (measured ≤ 0.005 mm)
 
 
 @pytest.fixture(scope="module")
@@ -48,7 +49,7 @@ def test_mjx_matches_mujoco_c_same_settings(config, mjx_heights, i):
     assert err < TOL_SAME_M, f"{POINTS[i]}: max |Δh| = {err * 1e3:.3f} mm"
 
 
-@pytest.mark.parametrize("i", range(4))
+@pytest.mark.parametrize("i", range(len(POINTS)))
 def test_capped_solver_matches_converged_mujoco_c(config, mjx_heights, i):
     ref = c_heights(config, *POINTS[i], iterations=100)
     err = np.max(np.abs(mjx_heights[i] - ref))

@@ -4,9 +4,10 @@
      are applied by mjxsweep through qfrc_applied; the model itself has no actuators. -->
 <mujoco model="solo_leg">
   <compiler angle="radian" autolimits="true"/>
-  <!-- 1 ms step; a capped CG solver (2 iterations, 4 line-search steps) matches MuJoCo C's defaults on this
-       task (tests/test_physics.py) and keeps the vmapped solver loop short. -->
-  <option timestep="0.001" iterations="2" ls_iterations="4" solver="CG" cone="pyramidal"/>
+  <!-- 1 ms step; Newton capped at 2 iterations / 4 line-search steps: within 0.01 mm of a converged solve on this
+       task, where CG with the same cap drifts by up to 9 mm in slow sagging landings (docs/physics.md); the cap
+       keeps the vmapped solver loop short. -->
+  <option timestep="0.001" iterations="2" ls_iterations="4" solver="Newton" cone="pyramidal"/>
   <default>
     <geom contype="0" conaffinity="0" rgba="0.6 0.6 0.65 1"/>
   </default>

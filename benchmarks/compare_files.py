@@ -1,0 +1,56 @@
+"""Compare the verdicts of two finished sweeps of the same grid (e.g. CPU vs GPU, or MJX vs MuJoCo C).
+
+A differing `viable` verdict counts as "near a threshold" when, in either file, the settling time is within
+`--settle-margin` of max_settling_s or the final height within `--height-margin` of min_final_height_m.
+Usage: python benchmarks/compare_files.py A.h5 B.h5 [--settle-margin 0.02] [--height-margin 0.001]
+"""
+
+import argparse
+import json
+
+import numpy as np
+
+from mjxsweep.storage import read_results
+
+
+def compare(a_path: str, b_path: str, settle_margin: float = 0.02, height_margin: float = 1e-3) -> dict:
+    a, b = read_results(a_path), read_results(b_path)
+    for k in ("lam", "delay_s", "freq_hz", "duty"):
+        if not np.array_equal(a["axes"][k], b["axes"][k]):
+            raise SystemExit(f"the files have different {k} axes")
+    cfg = a["config"]
+    va, vb = a["metrics"]["viable"].astype(bool), b["metrics"]["viable"].astype(bool)
+    diff = va != vb
+
+    def near(d):
+        s, h = d["metrics"]["settling_time_s"], d["metrics"]["final_height_m"]
+        return (np.abs(s - cfg["max_settling_s"]) <= settle_margin) | (np.abs(h - cfg["min_final_height_m"]) <= height_margin)
+
+    near_any = near(a) | near(b)
+    dh = np.abs(a["metrics"]["final_height_m"] - b["metrics"]["final_height_m"])
+    ds = np.abs(a["metrics"]["settling_time_s"] - b["metrics"]["settling_time_s"])
+    finite = np.isfinite(ds)
+    return {
+        "cells": int(va.size), "verdicts_differ": int(diff.sum()), "differ_near_threshold": int((diff & near_any).sum()),
+        "differ_far_from_threshold": int((diff & ~near_any).sum()),
+        "settle_margin_s": settle_margin, "height_margin_m": height_margin,
+        "final_height_abs_diff_m": {"median": float(np.nanmedian(dh)), "p99": float(np.nanpercentile(dh, 99)),
+                                    "max": float(np.nanmax(dh))},
+        "settling_abs_diff_s": {"median": float(np.median(ds[finite])), "p99": float(np.percentile(ds[finite], 99)),
+                                "max": float(ds[finite].max())},
+        "a": {"device": a["attrs"].get("device"), "backend": a["attrs"].get("backend", "mjx")},
+        "b": {"device": b["attrs"].get("device"), "backend": b["attrs"].get("backend", "mjx")},
+        "far_cells": [dict(zip(("lam", "delay_s", "freq_hz", "duty"), (float(a["axes"][k][i]) for k, i in
+                      zip(("lam", "delay_s", "freq_hz", "duty"), idx))))
+                      for idx in np.argwhere(diff & ~near_any)[:10]],
+    }
+
+
+if __name__ == "__main__":
+    ap = argparse.ArgumentParser()
+    ap.add_argument("a")
+    ap.add_argument("b")
+    ap.add_argument("--settle-margin", type=float, default=0.02)
+    ap.add_argument("--height-margin", type=float, default=1e-3)
+    args = ap.parse_args()
+    print(json.dumps(compare(args.a, args.b, args.settle_margin, args.height_margin), indent=2))

@@ -1,0 +1,83 @@
+"""Scaling paths: MuJoCo C backend vs MJX, shards + merge, the configuration axis sharded over devices."""
+
+import os
+import subprocess
+import sys
+import textwrap
+
+import h5py
+import numpy as np
+import pytest
+
+from mjxsweep.config import make_config
+from mjxsweep.storage import StorageError, merge_shards
+from mjxsweep.sweep import run_sweep, shard_range, sweep_to_file
+
+TINY = {"lam": [0.0, 0.5, 1.0], "delay_ms": [0.0, 40.0], "freq_hz": [100.0, 1000.0], "duty": [1.0], "duration_s": 0.8}
+
+
+def test_native_backend_agrees_with_mjx(small_config, small_sweep):
+    native = run_sweep(small_config, backend="native", progress=False)
+    np.testing.assert_array_equal(native.metrics["viable"], small_sweep.metrics["viable"])
+    np.testing.assert_array_equal(native.metrics["status"], small_sweep.metrics["status"])
+    dh = np.abs(native.metrics["final_height_m"] - small_sweep.metrics["final_height_m"])
+    assert dh.max() < 1e-4, f"final height differs by {dh.max() * 1e3:.3f} mm"
+    a, b = native.metrics["settling_time_s"], small_sweep.metrics["settling_time_s"]
+    np.testing.assert_array_equal(np.isinf(a), np.isinf(b))
+    ds = np.abs(a - b)[np.isfinite(a)]
+    # the settling time jumps where a peak grazes the band edge: float32 vs float64 may land a few steps apart
+    assert np.mean(ds <= 1.5e-3) >= 0.9 and ds.max() <= 0.01, ds
+    np.testing.assert_allclose(native.metrics["peak_grf_n"], small_sweep.metrics["peak_grf_n"], rtol=0.02)
+    np.testing.assert_allclose(native.metrics["motor_energy_j"], small_sweep.metrics["motor_energy_j"], rtol=0.01,
+                               atol=1e-3)
+
+
+def test_shard_ranges_cover_the_grid():
+    ranges = [shard_range(4725, (i, 7)) for i in range(7)]
+    assert ranges[0][0] == 0 and ranges[-1][1] == 4725
+    assert all(a[1] == b[0] for a, b in zip(ranges, ranges[1:]))
+    with pytest.raises(ValueError, match="shard"):
+        shard_range(10, (3, 3))
+
+
+def test_shards_merge_into_the_full_file(tmp_path):
+    cfg = make_config(TINY)
+    full = sweep_to_file(cfg, tmp_path / "full.h5", backend="native", progress=False)["path"]
+    parts = [sweep_to_file(cfg, tmp_path / f"s{i}.h5", backend="native", progress=False, shard=(i, 3))["path"]
+             for i in range(3)]
+    with pytest.raises(StorageError, match="missing"):
+        merge_shards(parts[:2], tmp_path / "bad.h5")
+    merged = merge_shards(parts, tmp_path / "merged.h5")
+    with h5py.File(full) as a, h5py.File(merged) as b:
+        for name in ("viable", "status", "settling_time_s", "final_height_m", "peak_grf_n"):
+            np.testing.assert_array_equal(a[name][...], b[name][...])
+        assert b.attrs["config_digest"] == a.attrs["config_digest"]
+    other = sweep_to_file(make_config({**TINY, "duration_s": 0.9}), tmp_path / "o.h5", backend="native",
+                          progress=False, shard=(0, 3))["path"]
+    with pytest.raises(StorageError, match="another grid"):
+        merge_shards([parts[1], other, parts[2]], tmp_path / "bad2.h5")
+
+
+SHARDED = textwrap.dedent("""
+    import numpy as np, jax
+    from mjxsweep.config import make_config
+    from mjxsweep.sweep import run_sweep
+    assert len(jax.devices()) == 2, jax.devices()
+    cfg = make_config({tiny!r})
+    one = run_sweep(cfg, backend="mjx", progress=False, n_devices=1)
+    two = run_sweep(cfg, backend="mjx", progress=False, n_devices=2)
+    assert two.device.endswith("x 2"), two.device
+    for k in ("viable", "status"):
+        np.testing.assert_array_equal(one.metrics[k], two.metrics[k], err_msg=k)
+    # XLA vectorises a shard's rows differently from the whole batch's: float32 rounding only
+    for k in ("final_height_m", "min_height_m", "peak_grf_n", "motor_energy_j", "settling_time_s"):
+        np.testing.assert_allclose(one.metrics[k], two.metrics[k], rtol=1e-5, atol=1e-6, err_msg=k)
+    print("sharded ok")
+""")
+
+
+def test_sharded_over_two_fake_cpu_devices_is_identical():
+    env = {**os.environ, "XLA_FLAGS": "--xla_force_host_platform_device_count=2", "JAX_PLATFORMS": "cpu"}
+    proc = subprocess.run([sys.executable, "-c", SHARDED.format(tiny=TINY)], capture_output=True, text=True, env=env,
+                          timeout=600)
+    assert proc.returncode == 0 and "sharded ok" in proc.stdout, proc.stderr[-3000:]
