@@ -127,10 +127,16 @@ def cmd_merge(args: argparse.Namespace) -> int:
 
 
 def cmd_plot(args: argparse.Namespace) -> int:
-    from .plots import plot_file
+    from .plots import analytic_overlay, plot_file
+    from .storage import read_results
 
-    for p in plot_file(args.file, args.out_dir):
+    for p in plot_file(args.file, args.out_dir, overlay=not args.no_overlay):
         print(p)
+    if not args.no_overlay:
+        for rep in analytic_overlay(read_results(args.file))[1]:
+            print(f"analytic '{rep['criterion']}' verdict agrees with the simulation in {rep['share']:.1%} of "
+                  f"{rep['cells']} cells (simulated viable but analytic not: {rep['sim_viable_analytic_unstable']}, "
+                  f"analytic viable but simulated failed: {rep['analytic_viable_sim_failed']})")
     return 0
 
 
@@ -222,6 +228,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("plot", help="redraw the figures of a results file")
     p.add_argument("file", help="a finished mjxsweep HDF5 file")
     p.add_argument("--out-dir", help="where to write the PNGs (default: next to the file)")
+    p.add_argument("--no-overlay", action="store_true", help="do not draw or score the analytic stability boundary")
     p.set_defaults(func=cmd_plot)
     p = sub.add_parser("calibrate", help="find the knee spring rest angle that gives the target peak compression (λ = 1)")
     p.add_argument("--target", type=float, default=0.10, help="peak compression as a fraction of leg length")

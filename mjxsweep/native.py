@@ -84,8 +84,11 @@ def native_model(path=None, timestep_s: float | None = None) -> mujoco.MjModel:
     if timestep_s is not None:
         m.opt.timestep = timestep_s
     m.opt.solver = mujoco.mjtSolver.mjSOL_NEWTON
-    m.opt.iterations, m.opt.ls_iterations, m.opt.tolerance = 100, 50, 1e-10
+    m.opt.iterations, m.opt.ls_iterations, m.opt.tolerance = 100, 50, 1e-8  # MuJoCo's defaults: converged
     return m
+
+
+ROLLOUT_CHUNK = 256  # configurations per thread task: the default split left one of two cores idle (measured)
 
 
 class NativeBackend:
@@ -130,7 +133,7 @@ class NativeBackend:
         h_i = 1 + lay.rail_qpos
         k_p = np.asarray(params.k_passive, np.float64)
         q_ref = np.asarray(params.control.q_ref, np.float64)
-        step_ctrl = jax.jit(jax.vmap(controller_step, in_axes=(0, 0, 0)))
+        step_ctrl = jax.jit(jax.vmap(controller_step, in_axes=(0, 0, 0)), donate_argnums=(1,))  # in-place ring buffer
         ctrl = jax.vmap(controller_init, in_axes=(None, 0))(self.spec.history_len, jnp.asarray(q_ref, jnp.float32))
         state = np.tile(self.state0, (batch, 1))
         out = np.empty((batch, 1, state.shape[1]))
@@ -149,7 +152,7 @@ class NativeBackend:
                 tau = np.asarray(motor.torque, np.float64)
                 force[:, 0, lay.knee_dof] = -k_p * (q - q_ref) + tau
                 pool.rollout(models, self.datas, state, force, control_spec=mujoco.mjtState.mjSTATE_QFRC_APPLIED,
-                             nstep=1, skip_checks=True, state=out, sensordata=sens)
+                             nstep=1, skip_checks=True, state=out, sensordata=sens, chunk_size=ROLLOUT_CHUNK)
                 new = out[:, 0, :]
                 ok = np.isfinite(new).all(axis=1) & (np.abs(new[:, 1 + m.nq:1 + m.nq + m.nv]) < MAX_SPEED).all(axis=1)
                 newly = ~ok & (diverged < 0)

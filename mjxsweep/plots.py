@@ -120,13 +120,32 @@ def plot_trajectories(data: dict[str, Any], path: Path, max_lines: int = 8) -> P
     return path
 
 
-def plot_file(path: str | Path, out_dir: str | Path | None = None, boundary: np.ndarray | None = None) -> list[Path]:
-    """Redraw every figure of a results file into `out_dir` (default: next to the file)."""
+def analytic_overlay(data: dict[str, Any]) -> tuple[np.ndarray | None, list[dict]]:
+    """The linearised leg's sampled-data stability verdict on the file's grid, and the verdict agreement reports
+    ('stable': asymptotic stability; 'response': the linear leg scored by the simulation's own rules)."""
+    from .link import agreement, analytic_stable
+
+    try:
+        stable = analytic_stable(data)
+        return stable, [agreement(data, "stable"), agreement(data, "response")]
+    except Exception as err:  # a custom model without the leg's joints: no analytic link, but still draw the maps
+        import warnings
+
+        warnings.warn(f"analytic overlay skipped: {err}", stacklevel=2)
+        return None, []
+
+
+def plot_file(path: str | Path, out_dir: str | Path | None = None, overlay: bool = True) -> list[Path]:
+    """Redraw every figure of a results file into `out_dir` (default: next to the file).
+
+    With `overlay`, the analytic stability boundary (dashed red: stable to its left/above) is drawn on the maps.
+    """
     path = Path(path)
     data = read_results(path)
     out_dir = Path(out_dir) if out_dir else path.parent
     out_dir.mkdir(parents=True, exist_ok=True)
     stem = path.stem
+    boundary = analytic_overlay(data)[0] if overlay else None
     return [plot_map_at(data, out_dir / f"{stem}_map.png", boundary=boundary),
             plot_panels(data, out_dir / f"{stem}_panels.png", boundary=boundary),
             plot_trajectories(data, out_dir / f"{stem}_trajectories.png")]

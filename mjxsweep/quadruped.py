@@ -528,8 +528,9 @@ def sweep_quadruped(axes: dict[str, Any], duration_s: float, chunk: int = 0, dev
     `axes` maps axis names to value lists (a missing axis takes its QUAD_AXIS_DEFAULTS value); `chunk` is the
     number of configurations per device call (0: automatic). Returns QUAD_METRICS, each an array of the grid's
     shape (len(drop_height_m), len(lam), len(delay_ms), len(freq_hz), len(duty), len(k_total)). `settings` and
-    `criteria` default to the shipped case file's; `timings`, when given, receives compile_s, run_s, chunk_size,
-    n_chunks and device.
+    `criteria` default to the shipped case file's; `timings`, when given, receives run_s, first_chunk_s (with the
+    compile, if one was needed), compiled (bool), chunk_size, n_chunks and device. Delays and control periods are
+    rounded to whole physics steps (grid.py warns when a value had to be).
     """
     base = load_cases()
     settings = dataclasses.replace(settings or base.settings, duration_s=float(duration_s))
@@ -557,23 +558,26 @@ def sweep_quadruped(axes: dict[str, Any], duration_s: float, chunk: int = 0, dev
     with jax.default_device(dev), tqdm(total=batch.size, unit="cfg", disable=not progress, desc="quadruped") as bar:
         sim = prepare_quadruped(settings, criteria, batch.history_len, device=dev)
         verdict = make_verdict(criteria, sim.layout)
-        t0 = time.perf_counter()
-        proto = quad_params(settings, batch.take(np.arange(plan.chunk_size) % batch.size))
-        exe = simulate_quad.lower(sim.model, sim.data0, proto, sim.spec).compile()
-        timings["compile_s"] = time.perf_counter() - t0
+        # Through jit's own cache (not lower().compile()): a second sweep of the same chunk size, duration and
+        # ring-buffer length in this process reuses the program; `compiled` says whether this one had to compile.
+        before = simulate_quad._cache_size()
         timings["run_s"] = 0.0
         for i in range(plan.n_chunks):
             start, stop = plan.rows(i)
             rows = np.minimum(np.arange(start, start + plan.chunk_size), stop - 1)  # pad by repeating the last row
             t1 = time.perf_counter()
-            out = exe(sim.model, sim.data0, quad_params(settings, batch.take(rows)))
+            out = simulate_quad(sim.model, sim.data0, quad_params(settings, batch.take(rows)), sim.spec)
             m = summarize_quad(out, verdict, sim.spec)
             m = {k: np.asarray(v)[: stop - start] for k, v in m.items()}
-            timings["run_s"] += time.perf_counter() - t1
+            elapsed = time.perf_counter() - t1
+            if i == 0:
+                timings["first_chunk_s"] = elapsed  # includes the compile when one was needed
+            timings["run_s"] += elapsed
             for k, v in m.items():
                 result.setdefault(k, np.empty(batch.size, v.dtype))[start:stop] = v
             bar.update(stop - start)
-    timings.update(chunk_size=plan.chunk_size, n_chunks=plan.n_chunks, device=_describe_device(dev))
+    timings.update(compiled=simulate_quad._cache_size() > before, chunk_size=plan.chunk_size, n_chunks=plan.n_chunks,
+                   device=_describe_device(dev))
     return {k: result[k].reshape(shape) for k in QUAD_METRICS}
 
 
@@ -733,7 +737,7 @@ def plot_case(path: Path, case_file: CaseFile, i: int, res: dict[str, Any]) -> P
     ax1.set_ylabel("base height (m)")
     ax1.legend(loc="upper right", fontsize=8)
     ax2.plot(t, pitch, lw=1.0, label="pitch")
-    ax2.plot(t, roll, lw=1.0, label="roll")
+    ax2.plot(t, np.degrees(np.unwrap(np.radians(roll))), lw=1.0, label="roll")  # unwrapped: an upturned base reads 180°
     ax2.axhspan(-crit.max_final_tilt_deg, crit.max_final_tilt_deg, color="tab:green", alpha=0.15)
     ax2.set_ylabel("angle (deg)")
     ax2.set_xlabel("time since release (s)")

@@ -10,6 +10,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from pathlib import Path
+from typing import Any
 
 import mujoco
 import numpy as np
@@ -120,7 +121,8 @@ def native_quadruped(mj_model: mujoco.MjModel, *, lam: float, k_total: float, q_
 
     Returns per-step arrays at t_j = (j+1)·dt: `heights` (m), `pitch_deg`, `roll_deg`, `knee_rad` (n, 4),
     `grf_n` (total vertical contact force), `hip_torque_nm` (n, 4, the torque the hip = −knee/2 equalities
-    exert on the hips); and `snapshots` (len(snapshot_steps), nq): qpos after that many steps.
+    exert on the hips), `clearance_m` (lowest corner of the base box); and `snapshots` (len(snapshot_steps), nq):
+    qpos after that many steps.
     """
     layout = layout or quad_layout(mj_model)
     data = mujoco.MjData(mj_model)
@@ -130,7 +132,9 @@ def native_quadruped(mj_model: mujoco.MjModel, *, lam: float, k_total: float, q_
     k_passive = lam * k_total
     out = {"heights": np.full(n_steps, np.nan), "pitch_deg": np.full(n_steps, np.nan),
            "roll_deg": np.full(n_steps, np.nan), "knee_rad": np.full((n_steps, 4), np.nan),
-           "grf_n": np.full(n_steps, np.nan), "hip_torque_nm": np.full((n_steps, 4), np.nan)}
+           "grf_n": np.full(n_steps, np.nan), "hip_torque_nm": np.full((n_steps, 4), np.nan),
+           "clearance_m": np.full(n_steps, np.nan)}
+    half = np.array(layout.base_half_size_m)
     snaps = {k: None for k in snapshot_steps}
     if 0 in snaps:
         snaps[0] = data.qpos.copy()
@@ -146,6 +150,7 @@ def native_quadruped(mj_model: mujoco.MjModel, *, lam: float, k_total: float, q_
         out["pitch_deg"][i], out["roll_deg"][i] = pitch_roll_deg(data.qpos[b + 3:b + 7])
         out["knee_rad"][i] = data.qpos[list(layout.knee_qpos)]
         out["grf_n"][i] = data.qfrc_constraint[layout.base_dof + 2]
+        out["clearance_m"][i] = data.qpos[b + 2] - np.abs(data.xmat[layout.base_body].reshape(3, 3)[2]) @ half
         eq = data.efc_type[:data.nefc] == mujoco.mjtConstraint.mjCNSTR_EQUALITY
         out["hip_torque_nm"][i] = data.efc_force[:data.nefc][eq][:4] if eq.sum() >= 4 else np.nan
         if i + 1 in snaps:
@@ -178,3 +183,67 @@ def calibrate_knee_rest(target_knee_deg: float = 30.20, *, k_total: float = 4680
     deg = brentq(lambda d: standing_knee_deg(d, k_total=k_total, mj_model=mj_model) - target_knee_deg,
                  lo_deg, hi_deg, xtol=0.005)
     return round(deg, 2)
+
+
+def native_case(mj_model: mujoco.MjModel, case, settings, layout: QuadLayout | None = None) -> dict[str, np.ndarray]:
+    """`native_quadruped` for one QuadCase under QuadSettings (delays and periods rounded as grid.py does)."""
+    from .grid import delay_steps, on_steps, period_steps
+
+    dt = mj_model.opt.timestep
+    per = int(period_steps(np.array([case.freq_hz]), dt)[0])
+    return native_quadruped(mj_model, lam=case.lam, k_total=case.k_total, q_ref=math.radians(settings.knee_rest_deg),
+                            delay=int(delay_steps(np.array([case.delay_ms * 1e-3]), dt)[0]), period=per,
+                            on=int(on_steps(np.array([per]), np.array([case.duty]), settings.min_on_ms * 1e-3, dt)[0]),
+                            torque_limit=settings.torque_limit_nm, drop_height_m=case.drop_height_m,
+                            n_steps=int(round(settings.duration_s / dt)), layout=layout)
+
+
+def native_verdict(out: dict[str, np.ndarray], criteria, layout: QuadLayout, dt: float) -> dict[str, Any]:
+    """The verdict of a MuJoCo C run, in plain NumPy (an independent check of quadruped.quad_metrics)."""
+    h = out["heights"]
+    if not np.all(np.isfinite(h)):
+        return {"status": "diverged", "viable": False}
+    n_final = max(1, int(round(criteria.final_window_s / dt)))
+    final = float(np.mean(h[-n_final:]))
+    outside = np.flatnonzero(np.abs(h - final) > criteria.settle_band_m)
+    settle = 0.0 if outside.size == 0 else (math.inf if outside[-1] == h.size - 1 else (outside[-1] + 2) * dt)
+    tilt = np.maximum(np.abs(out["pitch_deg"][-n_final:]), np.abs(out["roll_deg"][-n_final:])).max()
+    knee_final = out["knee_rad"][-n_final:].max()
+    checks = [("base_contact", out["clearance_m"].min() <= criteria.base_contact_clearance_m),
+              ("fell", final < criteria.min_final_height_m), ("tipped", tilt > criteria.max_final_tilt_deg),
+              ("knee_at_limit", knee_final >= layout.knee_range_rad[1] - math.radians(criteria.knee_limit_margin_deg)),
+              ("not_settled", settle > criteria.max_settling_s)]
+    status = next((name for name, bad in checks if bad), "ok")
+    return {"status": status, "viable": status == "ok", "final_height_m": final, "settling_time_s": settle,
+            "min_height_m": float(h.min()), "peak_pitch_deg": float(np.abs(out["pitch_deg"]).max()),
+            "peak_roll_deg": float(np.abs(out["roll_deg"]).max()),
+            "peak_knee_deg": math.degrees(float(out["knee_rad"].max())),
+            "min_base_clearance_m": float(out["clearance_m"].min()), "peak_grf_n": float(out["grf_n"].max()),
+            "peak_hip_torque_nm": float(np.abs(out["hip_torque_nm"]).max())}
+
+
+def solver_check(case_file=None, *, iterations: int = 100, ls_iterations: int = 50,
+                 compare_s: float = 2.0) -> list[dict[str, Any]]:
+    """The cases on MuJoCo C with the shipped (capped) solver and with a converged one (`iterations`).
+
+    Per case: the largest base-height difference over the first `compare_s` seconds and over the whole run, and
+    both verdicts (native_verdict). About 5 s for the seven paper cases.
+    """
+    from .quadruped_cases import load_cases
+
+    case_file = case_file or load_cases()
+    s = case_file.settings
+    capped = load_quadruped(s.model or None, timestep_s=s.timestep_s)
+    converged = load_quadruped(s.model or None, timestep_s=s.timestep_s)
+    converged.opt.iterations, converged.opt.ls_iterations = iterations, ls_iterations
+    layout = quad_layout(capped)
+    n_cmp = int(round(compare_s / s.timestep_s))
+    rows = []
+    for case in case_file.cases:
+        a = native_case(capped, case, s, layout)
+        b = native_case(converged, case, s, layout)
+        rows.append({"case": case.case, "max_dh_landing_m": float(np.nanmax(np.abs(a["heights"][:n_cmp] - b["heights"][:n_cmp]))),
+                     "max_dh_run_m": float(np.nanmax(np.abs(a["heights"] - b["heights"]))),
+                     "capped": native_verdict(a, case_file.criteria, layout, s.timestep_s),
+                     "converged": native_verdict(b, case_file.criteria, layout, s.timestep_s)})
+    return rows

@@ -11,9 +11,10 @@
      Each hip is tied to its knee by an equality hip = -knee/2 (foot under the hip, as in leg.xml). -->
 <mujoco model="solo8_quadruped">
   <compiler angle="radian" autolimits="true"/>
-  <!-- 1 ms step, CG, capped iterations as in leg.xml; see docs/quadruped.md for the accuracy check against a
-       converged MuJoCo C solve. -->
-  <option timestep="0.001" iterations="2" ls_iterations="4" solver="CG" cone="pyramidal"/>
+  <!-- 1 ms step and CG as in leg.xml, but 8 iterations / 8 line-search steps instead of 2 / 4: with 2 / 4 the
+       base height of the pitching landings (paper cases 4-6) is up to 10 mm off a converged MuJoCo C solve
+       (100 iterations); with 8 / 8 at most 0.35 mm (docs/quadruped.md, quadruped_model.solver_check). -->
+  <option timestep="0.001" iterations="8" ls_iterations="8" solver="CG" cone="pyramidal"/>
   <visual>
     <global offwidth="640" offheight="480"/>
   </visual>
