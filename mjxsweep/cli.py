@@ -188,6 +188,16 @@ def cmd_bench(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_compare(args: argparse.Namespace) -> int:
+    from .compare import compare_measured
+
+    offset = args.offset if args.offset == "auto" else float(args.offset)
+    res = compare_measured(args.measured, {"lam": args.lam, "freq_hz": args.freq_hz, "delay_ms": args.delay_ms,
+                                           "duty": args.duty}, offset=offset, plot_path=args.plot)
+    print(json.dumps(res, indent=2))
+    return 0
+
+
 def _setup_jax(device: str | None) -> None:
     """Process-wide JAX settings belong to the CLI: platform choice and the persistent compilation cache."""
     if device == "cpu":
@@ -242,6 +252,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--device", choices=("cpu", "gpu"), help="JAX device (default: the GPU when JAX sees one)")
     p.add_argument("--json", metavar="PATH", help="also write the results as JSON")
     p.set_defaults(func=cmd_bench)
+    p = sub.add_parser("compare", help="sim-to-real: compare a measured hip trajectory (CSV) with its simulation",
+                       formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    p.add_argument("measured", help="CSV with '# key = value' header lines and columns time_s,hip_height_m "
+                   "(docs/compare.md)")
+    p.add_argument("--lam", type=float, help="passive ratio (overrides the CSV header)")
+    p.add_argument("--freq-hz", type=float, help="control frequency in Hz (overrides the header)")
+    p.add_argument("--delay-ms", type=float, help="delay in ms (overrides the header)")
+    p.add_argument("--duty", type=float, help="duty cycle as a fraction (overrides the header)")
+    p.add_argument("--offset", default="auto", help="seconds added to the measured times, or 'auto' (best within ±0.1 s)")
+    p.add_argument("--plot", default="outputs/compare.png", help="figure with both trajectories")
+    p.set_defaults(func=cmd_compare)
     p = sub.add_parser("analyze", help="reduced-order pendulum: Padé poles, exact critical delay, sampled-data map",
                        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     p.add_argument("--out-dir", default="outputs", help="where analysis.h5 and the figures go")

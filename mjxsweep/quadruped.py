@@ -42,6 +42,7 @@ from .quadruped_cases import (K_TOTAL_PAPER, CaseFile, QuadCriteria, QuadSetting
 from .quadruped_model import QuadLayout, load_quadruped, quad_layout, release_qpos
 
 MAX_SPEED = 1e3  # m/s or rad/s: a run is frozen (and flagged diverged) above this, as in rollout.py
+HISTORY_BUCKET = 128  # physics steps; the knee delay line's length is a multiple of this
 FORMAT_CASES = "mjxsweep.quadruped_cases/1"
 FORMAT_SWEEP = "mjxsweep.quadruped_sweep/1"
 
@@ -318,8 +319,10 @@ class QuadBatch:
 
     @property
     def history_len(self) -> int:
-        """Ring-buffer length that covers the longest delay plus the longest hold (static)."""
-        return int(self.delay_steps.max() + self.period_steps.max() + 1)
+        """Ring-buffer length (static) covering the longest delay plus the longest hold, rounded up to a multiple
+        of HISTORY_BUCKET so that grids with slightly different delays share one compiled program."""
+        need = int(self.delay_steps.max() + self.period_steps.max() + 1)
+        return -(-need // HISTORY_BUCKET) * HISTORY_BUCKET
 
     def take(self, rows: np.ndarray) -> QuadBatch:
         return QuadBatch(**{f.name: getattr(self, f.name)[rows] for f in dataclasses.fields(self)})
