@@ -206,7 +206,7 @@ def quad_rollout(model: mjx.Model, data0: mjx.Data, params: QuadParams, spec: Qu
     leg0 = leg0._replace(peak_torque=z4, sum_torque_sq=z4, energy=z4, n_saturated=i4, n_active=i4)
     zero = jnp.zeros((), jnp.float32)
     acc0 = QuadAcc(leg=leg0, peak_pitch=zero, peak_roll=zero, peak_knee=jnp.max(q0).astype(jnp.float32),
-                   min_clearance=jnp.asarray(params.drop_height, jnp.float32), final_tilt=zero, final_knee=zero)
+                   min_clearance=jnp.full((), jnp.inf, jnp.float32), final_tilt=zero, final_knee=zero)
     snaps0 = jnp.broadcast_to(data0.qpos, (len(spec.snapshot_steps), data0.qpos.shape[0]))
     (_, _, acc, snaps), ys = jax.lax.scan(physics_step, (data0, ctrl0, acc0, snaps0),
                                           jnp.arange(spec.n_steps, dtype=jnp.int32))
@@ -694,11 +694,14 @@ def write_cases_file(path: Path, case_file: CaseFile, res: dict[str, Any], paper
         st = fh.create_dataset("snapshot_time_s", data=np.array(s.snapshot_s))
         st.attrs["units"] = "s"
         st.make_scale("snapshot_time_s")
+        qi = fh.create_dataset("qpos_index", data=np.arange(res["snapshot_qpos"].shape[-1]))
+        qi.attrs["units"] = "1"
+        qi.make_scale("qpos_index")
         ds = fh.create_dataset("snapshot_qpos", data=res["snapshot_qpos"])
         ds.attrs["units"] = "m, quaternion, rad (MuJoCo qpos of models/quadruped.xml)"
         ds.attrs["description"] = "qpos of the MJX rollout at the snapshot times (replayed by MuJoCo C for the images)"
-        ds.dims[0].attach_scale(case_scale)
-        ds.dims[1].attach_scale(st)
+        for k, sc in enumerate((case_scale, st, qi)):
+            ds.dims[k].attach_scale(sc)
 
     all_attrs = {"device": res["device"], "timings": res["timings"], "n_cases": len(numbers), **attrs}
     return _write_h5(Path(path), FORMAT_CASES, ("case",), {"case": numbers}, {"case": "1"}, res["metrics"],

@@ -1,12 +1,13 @@
 """The quadruped: model, MJX against MuJoCo C, a passive landing, the case file's validation, the sweep, rendering.
 
-One MJX compile serves the physics tests (three configurations, 1.5 s); the sweep test compiles a second,
-smaller program. About 40–60 s on 2 CPU cores.
+One MJX compile serves the physics tests (`run_cases` end to end on three configurations, 1.5 s); the sweep
+test compiles a second, smaller program. About 40–60 s on 2 CPU cores.
 """
 
 import dataclasses
-import math
+import json
 import tomllib
+from pathlib import Path
 
 import mujoco
 import numpy as np
@@ -17,7 +18,7 @@ from mjxsweep.quadruped_cases import default_cases_path, load_cases, parse_cases
 from mjxsweep.quadruped_model import (LEGS, load_quadruped, native_case, native_verdict, quad_layout,
                                       standing_knee_deg)
 
-TOL_HEIGHT_M = 2e-4  # base height, MJX float32 vs MuJoCo C float64, same solver settings (measured ≤ 0.02 mm)
+TOL_HEIGHT_M = 2e-4  # base height, MJX float32 vs MuJoCo C float64, same solver settings (measured ≤ 0.05 mm)
 TOL_PITCH_DEG = 0.05
 STANDING_KNEE_DEG = 30.20  # the calibration target: the λ = 1 single leg's standing knee flexion
 
@@ -27,21 +28,51 @@ POINTS = [dict(case=101, k_total=1.6717, lam=1.0, freq_hz=1000.0, delay_ms=0.0, 
           dict(case=103, k_total=2.5076, lam=0.5, freq_hz=250.0, delay_ms=12.0, drop_height_m=0.55, duty=0.5)]
 
 
+def _toml(tables: dict) -> str:
+    """A small TOML writer for the case-file layout: [settings], [criteria] and [[case]] tables of scalars/lists."""
+    val = lambda v: ("true" if v else "false") if isinstance(v, bool) else (
+        "[" + ", ".join(map(repr, v)) + "]" if isinstance(v, (list, tuple)) else repr(v))
+    out = []
+    for name in ("settings", "criteria"):
+        out += [f"[{name}]"] + [f"{k} = {val(v)}" for k, v in tables[name].items()] + [""]
+    for case in tables["case"]:
+        out += ["[[case]]"] + [f"{k} = {val(v)}" for k, v in case.items()] + [""]
+    return "\n".join(out)
+
+
 @pytest.fixture(scope="module")
-def case_file():
+def cases_path(tmp_path_factory):
     base = load_cases()
-    settings = dataclasses.replace(base.settings, duration_s=1.5, snapshot_s=(0.0, 1.5))
-    criteria = dataclasses.replace(base.criteria, max_settling_s=1.0, final_window_s=0.3)
-    raw = {"settings": dataclasses.asdict(settings) | {"snapshot_s": list(settings.snapshot_s)},
-           "criteria": dataclasses.asdict(criteria), "case": POINTS}
-    return parse_cases(raw)
+    settings = dataclasses.asdict(dataclasses.replace(base.settings, duration_s=1.5, snapshot_s=(0.0, 1.5)))
+    settings.pop("model")
+    criteria = dataclasses.asdict(dataclasses.replace(base.criteria, max_settling_s=1.0, final_window_s=0.3))
+    path = tmp_path_factory.mktemp("cases") / "cases.toml"
+    path.write_text(_toml({"settings": settings, "criteria": criteria, "case": POINTS}))
+    return path
 
 
 @pytest.fixture(scope="module")
-def mjx_run(case_file):
-    from mjxsweep.quadruped import simulate_cases
+def case_file(cases_path):
+    return load_cases(cases_path)
 
-    return simulate_cases(case_file)
+
+@pytest.fixture(scope="module")
+def run(cases_path):
+    """run_cases end to end (one MJX batch, HDF5, figures, snapshot images) on the three test points, 1.5 s."""
+    from mjxsweep.quadruped import run_cases
+
+    return run_cases(cases_path, out_path=cases_path.parent / "out" / "quadruped_cases.h5", images=True)
+
+
+@pytest.fixture(scope="module")
+def mjx_run(run):
+    """The results as stored in the file (so the tests also read back the storage)."""
+    from mjxsweep.quadruped import QUAD_METRICS, read_cases_file
+
+    f = read_cases_file(run["path"])
+    d = f["data"]
+    return {"metrics": {k: d[k] for k in QUAD_METRICS}, "base_height_m": d["base_height_m"], "pitch_deg": d["pitch_deg"],
+            "snapshot_qpos": d["snapshot_qpos"], "file": f}
 
 
 @pytest.fixture(scope="module")
@@ -110,6 +141,28 @@ def test_hybrid_point_uses_its_motor_windows(mjx_run):
     m = {k: v[2] for k, v in mjx_run["metrics"].items()}
     assert m["peak_motor_torque_nm"] > 0.1 and m["motor_energy_j"] > 0.0
     assert m["viable"]
+
+
+def test_cases_file_figures_and_images(run, mjx_run):
+    import xarray as xr
+
+    f = mjx_run["file"]
+    assert f["data"]["case"].tolist() == [101, 102, 103]
+    assert f["data"]["paper_success"].tolist() == [-1, -1, -1]  # not reported in this case file
+    assert f["data"]["delay_s"].tolist() == pytest.approx([0.0, 0.0, 0.012])
+    assert f["attrs"]["format"] == "mjxsweep.quadruped_cases/1" and "mujoco" in f["attrs"]["versions"]
+    assert json.loads(f["attrs"]["timings"])["compile_s"] > 0 and f["config"]["criteria"]["final_window_s"] == 0.3
+    with xr.open_dataset(run["path"], engine="h5netcdf") as ds:
+        assert ds["final_height_m"].dims == ("case",) and ds["base_height_m"].dims == ("case", "time_s")
+        assert ds["final_height_m"].attrs["units"] == "m"
+    assert [Path(p).name for p in run["figures"]] == [f"quadruped_case{n}.png" for n in (101, 102, 103)]
+    assert all(Path(p).stat().st_size > 10_000 for p in run["figures"])
+    if run["images_note"]:  # no GL backend on this machine: skipped with a one-line reason
+        assert run["images"] == [] and "\n" not in run["images_note"]
+    else:
+        assert [Path(p).name for p in run["images"][:2]] == ["quadruped_case101_t0.png", "quadruped_case101_t1.5.png"]
+        assert all(Path(p).is_file() for p in run["images"]) and len(run["images"]) == 6
+    assert [r["agrees_with_paper"] for r in run["rows"]] == [None, None, None]
 
 
 def test_calibrated_rest_angle_gives_the_legs_standing_knee():
