@@ -64,11 +64,25 @@ def bench_native(config: SweepConfig, n_configs: int = 8) -> dict:
             "run_s": run_s / n_configs, "config_steps_per_s": n_configs * config.n_steps / run_s, "bytes_per_config": None}
 
 
+def bench_native_batched(batch: int, config: SweepConfig) -> dict:
+    """The 'native' sweep backend: MuJoCo C over the batch with threaded mujoco.rollout, one run."""
+    from .native import NativeBackend
+
+    backend = NativeBackend(config, history_len=71 + 50 + 1)
+    params = _random_params(config, batch)
+    t0 = time.perf_counter()
+    backend(params)
+    run_s = time.perf_counter() - t0
+    return {"backend": f"native x{backend.nthread}", "batch": batch, "n_steps": config.n_steps, "compile_s": 0.0,
+            "run_s": run_s, "config_steps_per_s": batch * config.n_steps / run_s, "bytes_per_config": None}
+
+
 def run_bench(batches: list[int], duration_s: float = 2.0, device: str | None = None, repeats: int = 2,
-              native_configs: int = 8) -> dict:
+              native_configs: int = 8, native_batches: list[int] = ()) -> dict:
     config = make_config({"duration_s": duration_s})
     dev = pick_device(device)
     rows = [bench_native(config, native_configs)] if native_configs else []
+    rows += [bench_native_batched(b, config) for b in native_batches]
     rows += [bench_mjx(b, config, dev, repeats) for b in batches]
     return {"device": describe_device(dev), "jax": jax.__version__, "duration_s": duration_s, "rows": rows}
 

@@ -179,8 +179,9 @@ def cmd_bench(args: argparse.Namespace) -> int:
     from .bench import format_table, run_bench
 
     batches = [int(b) for b in parse_spec("batch", args.batch)]
+    native_batches = [int(b) for b in parse_spec("native_batch", args.native_batch)] if args.native_batch else []
     result = run_bench(batches, duration_s=args.duration, device=args.device, repeats=args.repeats,
-                       native_configs=args.native)
+                       native_configs=args.native, native_batches=native_batches)
     print(format_table(result))
     if args.json:
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)
@@ -248,7 +249,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--batch", default="1024,4725", help="batch sizes (comma list)")
     p.add_argument("--duration", type=float, default=2.0, help="simulated seconds per configuration")
     p.add_argument("--repeats", type=int, default=2, help="timed runs per batch (the best is reported)")
-    p.add_argument("--native", type=int, default=8, help="configurations for the MuJoCo C baseline (0: skip)")
+    p.add_argument("--native", type=int, default=8, help="configurations for the serial MuJoCo C + Python baseline "
+                   "(0: skip)")
+    p.add_argument("--native-batch", default="", help="batch sizes for the threaded MuJoCo C sweep backend (CPU)")
     p.add_argument("--device", choices=("cpu", "gpu"), help="JAX device (default: the GPU when JAX sees one)")
     p.add_argument("--json", metavar="PATH", help="also write the results as JSON")
     p.set_defaults(func=cmd_bench)

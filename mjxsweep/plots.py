@@ -68,22 +68,29 @@ def plot_map_at(data: dict[str, Any], path: Path, freq_index: int = -1, duty_ind
     return path
 
 
-def plot_panels(data: dict[str, Any], path: Path, boundary: np.ndarray | None = None) -> Path:
-    """Duty cycle (rows) × control frequency (columns) panels of λ × delay maps."""
+def _spread(n: int, most: int) -> np.ndarray:
+    """Up to `most` indices spread evenly over range(n), ends included."""
+    return np.unique(np.round(np.linspace(0, n - 1, min(n, most))).astype(int))
+
+
+def plot_panels(data: dict[str, Any], path: Path, boundary: np.ndarray | None = None,
+                max_cols: int = 5, max_rows: int = 4) -> Path:
+    """Duty cycle (rows) × control frequency (columns) panels of λ × delay maps (dense grids: an even subset)."""
     lam, delay, freq, duty, settle, viable = _grid(data)
     vmax = float(data["config"]["max_settling_s"])
-    fig, axes = plt.subplots(duty.size, freq.size, figsize=(2.6 * freq.size + 1.2, 2.3 * duty.size + 0.6),
+    cols, rows = _spread(freq.size, max_cols), _spread(duty.size, max_rows)
+    fig, axes = plt.subplots(rows.size, cols.size, figsize=(2.6 * cols.size + 1.2, 2.3 * rows.size + 0.6),
                              sharex=True, sharey=True, squeeze=False, constrained_layout=True)
     mesh = None
-    for r in range(duty.size):
-        for c in range(freq.size):
-            ax = axes[r, c]
+    for i, r in enumerate(rows):
+        for j, c in enumerate(cols):
+            ax = axes[i, j]
             mesh = draw_map(ax, delay, lam, settle[:, :, c, r], viable[:, :, c, r], vmax=vmax,
                             boundary=None if boundary is None else boundary[:, :, c, r])
-            ax.set_title(f"{freq[c]:g} Hz, DC {duty[r]:.0%}: {viable[:, :, c, r].mean():.0%}", fontsize=9)
-            if r == duty.size - 1:
+            ax.set_title(f"{freq[c]:.4g} Hz, DC {duty[r]:.0%}: {viable[:, :, c, r].mean():.0%}", fontsize=9)
+            if i == rows.size - 1:
                 ax.set_xlabel("delay (ms)")
-            if c == 0:
+            if j == 0:
                 ax.set_ylabel(r"$\lambda$")
     fig.colorbar(mesh, ax=axes, label="settling time (s); grey: failed", shrink=0.8)
     fig.savefig(path, dpi=110)

@@ -18,6 +18,8 @@ from .model import LegLayout
 
 # A run is frozen (and flagged diverged) once a state is non-finite or a speed exceeds this (m/s or rad/s).
 MAX_SPEED = 1e3
+# The fields that carry a run from one step to the next (everything else mjx.step recomputes).
+STATE_FIELDS = ("time", "qpos", "qvel", "act", "qacc_warmstart", "qfrc_applied", "qfrc_constraint")
 
 
 class LegParams(NamedTuple):
@@ -61,8 +63,10 @@ def rollout(model: mjx.Model, data0: mjx.Data, params: LegParams, spec: RunSpec)
         ok = (jnp.all(jnp.isfinite(stepped.qpos)) & jnp.all(jnp.isfinite(stepped.qvel))
               & jnp.all(jnp.abs(stepped.qvel) < MAX_SPEED))
         frozen = (acc.diverged_step >= 0) | ~ok
-        # Freeze a diverged run at its last finite state, so NaNs never reach its metrics or the solver.
-        data = jax.tree_util.tree_map(lambda old, new: jnp.where(frozen, old, new), data, stepped)
+        # Freeze a diverged run at its last finite state, so NaNs never reach its metrics or the solver. Only the
+        # state is selected (the next step recomputes everything else from it): far less memory traffic per step.
+        keep = lambda old, new: jnp.where(frozen, old, new)
+        data = stepped.replace(**{f: keep(getattr(data, f), getattr(stepped, f)) for f in STATE_FIELDS})
         height = data.qpos[lay.rail_qpos]
         with jax.named_scope("metrics"):
             acc = accumulate(acc, height=height, grf=data.qfrc_constraint[lay.rail_dof], torque=motor.torque,
