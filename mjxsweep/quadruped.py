@@ -31,7 +31,7 @@ import jax
 import jax.numpy as jnp
 import mujoco
 import numpy as np
-from mujoco import mjx
+from ._mjx import mjx
 
 from .config import ConfigError, unknown_key_error
 from .controller import ControlParams, controller_init, controller_step

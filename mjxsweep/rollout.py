@@ -10,7 +10,7 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
-from mujoco import mjx
+from ._mjx import mjx
 
 from .controller import ControlParams, controller_init, controller_step
 from .metrics import Accumulators, Criteria, accumulate, accumulators_init, summarize

@@ -18,7 +18,7 @@ import jax
 import jax.numpy as jnp
 import mujoco
 import numpy as np
-from mujoco import mjx
+from ._mjx import mjx
 
 from .config import SweepConfig
 from .controller import ControlParams
