@@ -82,6 +82,9 @@ def _summary(result: dict) -> str:
 
 def cmd_sweep(args: argparse.Namespace) -> int:
     config = _config_from_args(args)
+    from .grid import flat_grid
+
+    flat_grid(config)  # rounding warnings (delays, periods) now, before anything compiles
     from .storage import check_writable
 
     shard = _parse_shard(args.shard)

@@ -148,3 +148,16 @@ def test_resume_refuses_other_config(tmp_path, capsys):
     other = [*TINY[:-1], "0.9"]  # another duration: another grid's results
     assert main(["sweep", *other, "--out", str(out), "--resume"]) == 2
     assert "belongs to another config" in capsys.readouterr().err
+
+
+def test_rounded_frequency_warns_with_the_value_it_became():
+    with pytest.warns(UserWarning, match=r"freq_hz: 300 Hz .* rounded to 3 steps = 333.333 Hz"):
+        assert main(["sweep", "--freq-hz", "300", "--lam", "1", "--delay-ms", "0", "--duty", "1", "--dry-run"]) == 0
+    proc = run_cli("sweep", "--freq-hz", "300", "--delay-ms", "0.5", "--lam", "1", "--duty", "1", "--dry-run")
+    assert "warning: freq_hz: 300 Hz" in proc.stderr and "warning: delay_ms: 0.5 ms" in proc.stderr
+
+
+def test_dry_run_prints_plan_and_estimate(capsys):
+    assert main(["sweep", "--dry-run", "--preset", "dense"]) == 0
+    out = capsys.readouterr().out
+    assert "1075650 configurations" in out and "chunks" in out and "estimate" in out and "MiB" in out

@@ -75,3 +75,9 @@ def test_diverging_configuration_is_frozen_and_isolated():
     for i in (0, 2):  # the neighbours are bit-identical to a run without the bad configuration
         np.testing.assert_array_equal(np.asarray(bad.heights[i]), np.asarray(clean.heights[i]))
         assert int(bad.acc.diverged_step[i]) == -1
+
+
+def test_same_inputs_same_outputs(small_sweep, small_config):
+    again = run_sweep(small_config, progress=False)
+    for k, v in small_sweep.metrics.items():
+        np.testing.assert_array_equal(v, again.metrics[k], err_msg=k)
