@@ -24,7 +24,7 @@ class QuadSettings:
 
     duration_s: float = 10.0  # simulated time after release
     timestep_s: float = 0.001  # physics step; delays and control periods are rounded to whole steps
-    knee_rest_deg: float = 24.12  # spring rest angle q_d (knee flexion); see docs/quadruped.md
+    knee_rest_deg: float = 24.13  # spring rest angle q_d (knee flexion); see docs/quadruped.md
     torque_limit_nm: float = 2.7  # |motor torque| bound at each knee
     min_on_ms: float = 1.0  # shortest motor window: a = max(min_on, duty / f)
     snapshot_s: tuple[float, ...] = (0.0, 4.0, 10.0)  # times of the returned qpos snapshots (and images)

@@ -101,8 +101,9 @@ class ChunkPlan:
 
 
 def bytes_per_config(n_steps: int) -> int:
-    """Device memory per configuration in a chunk: the kept hip trajectory plus XLA's working set (measured ≈ 6.5 KB)."""
-    return 4 * n_steps + 8192
+    """Device memory per configuration in a chunk: the kept hip trajectory plus XLA's working set (measured 18.2 KB
+    in all at 2000 steps by `mjxsweep bench`, i.e. ≈ 10 KB besides the trajectory; 12 KB leaves a margin)."""
+    return 4 * n_steps + 12 * 1024
 
 
 def auto_chunk_limit(device: jax.Device, n_steps: int) -> int:

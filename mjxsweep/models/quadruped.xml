@@ -11,10 +11,10 @@
      Each hip is tied to its knee by an equality hip = -knee/2 (foot under the hip, as in leg.xml). -->
 <mujoco model="solo8_quadruped">
   <compiler angle="radian" autolimits="true"/>
-  <!-- 1 ms step and CG as in leg.xml, but 8 iterations / 8 line-search steps instead of 2 / 4: with 2 / 4 the
-       base height of the pitching landings (paper cases 4-6) is up to 10 mm off a converged MuJoCo C solve
-       (100 iterations); with 8 / 8 at most 0.35 mm (docs/quadruped.md, quadruped_model.solver_check). -->
-  <option timestep="0.001" iterations="8" ls_iterations="8" solver="CG" cone="pyramidal"/>
+  <!-- 1 ms step and CG as in leg.xml, but 10 iterations / 10 line-search steps instead of 2 / 4: with 2 / 4 the
+       base height of the pitching landings (paper cases 4-7) is 9-190 mm off a converged MuJoCo C solve
+       (100 iterations); with 10 / 10 at most 0.07 mm (docs/quadruped.md, quadruped_model.solver_check). -->
+  <option timestep="0.001" iterations="10" ls_iterations="10" solver="CG" cone="pyramidal"/>
   <visual>
     <global offwidth="640" offheight="480"/>
   </visual>
@@ -30,8 +30,10 @@
       <geom type="capsule" fromto="0 0 0 0 0 -0.16" size="0.012"/>
     </default>
     <default class="shank">
-      <!-- knee flexion is positive; 0 = straight leg, 2.6 rad = mechanical stop (as in leg.xml) -->
-      <joint type="hinge" axis="0 1 0" damping="0.05" range="0 2.6"/>
+      <!-- knee flexion is positive; 0 = straight leg, 2.6 rad = mechanical stop (as in leg.xml). The stop is
+           stiffened (time constant 4 ms instead of MuJoCo's 20 ms): with the default, a folding leg under the
+           robot's weight pushes through it by tens of degrees. -->
+      <joint type="hinge" axis="0 1 0" damping="0.05" range="0 2.6" solreflimit="0.004 1"/>
       <geom type="capsule" fromto="0 0 0 0 0 -0.16" size="0.008"/>
     </default>
     <default class="foot">
@@ -118,10 +120,12 @@
     <pair geom1="base" geom2="floor" condim="3" friction="1 1"/>
   </contact>
   <equality>
-    <!-- hip = -knee/2 keeps each foot under its hip (exact kinematic coupling, solved with the contact) -->
-    <joint joint1="FL_hip" joint2="FL_knee" polycoef="0 -0.5 0 0 0"/>
-    <joint joint1="FR_hip" joint2="FR_knee" polycoef="0 -0.5 0 0 0"/>
-    <joint joint1="HL_hip" joint2="HL_knee" polycoef="0 -0.5 0 0 0"/>
-    <joint joint1="HR_hip" joint2="HR_knee" polycoef="0 -0.5 0 0 0"/>
+    <!-- hip = -knee/2 keeps each foot under its hip (kinematic coupling, solved with the contact). Time constant
+         4 ms instead of MuJoCo's default 20 ms: with the default the coupling yields by up to 26 deg in the
+         paper's landings; with 4 ms by at most 2 deg (docs/quadruped.md). -->
+    <joint joint1="FL_hip" joint2="FL_knee" polycoef="0 -0.5 0 0 0" solref="0.004 1"/>
+    <joint joint1="FR_hip" joint2="FR_knee" polycoef="0 -0.5 0 0 0" solref="0.004 1"/>
+    <joint joint1="HL_hip" joint2="HL_knee" polycoef="0 -0.5 0 0 0" solref="0.004 1"/>
+    <joint joint1="HR_hip" joint2="HR_knee" polycoef="0 -0.5 0 0 0" solref="0.004 1"/>
   </equality>
 </mujoco>
