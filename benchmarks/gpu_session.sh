@@ -12,4 +12,6 @@ echo "== paper grid, warm persistent cache (new process)"; ms sweep --out /tmp/l
 echo "== bench"; timeout 240 python3 -m mjxsweep bench --batch ${BENCH_BATCHES:-4725,65536,262144} --repeats 2 --native 4 --json "$OUT/bench_gpu.json" 2>&1 | grep -v -i warp | tee "$OUT/bench.txt"
 echo "== dense preset"; timeout 300 python3 -m mjxsweep sweep --preset dense --out /tmp/dense.h5 --force --quiet --no-plots 2>&1 | grep -v -i warp | tee "$OUT/dense.txt"
 [ -f /tmp/dense.h5 ] && python3 -m mjxsweep plot /tmp/dense.h5 --out-dir "$OUT" --no-overlay 2>&1 | grep -v -i warp
+echo "== quadruped: the seven cases"; timeout 120 python3 -m mjxsweep quadruped --no-images --out /tmp/quad_cases.h5 2>&1 | grep -v -i warp | tee "$OUT/quad_cases.txt"
+echo "== quadruped grid, 17010 configurations x 10 s"; timeout 200 python3 -m mjxsweep sweep --model quadruped --drop-height-m 0.6:1.4:0.1 --lam 0:1:0.05 --delay-ms 0:45:5 --freq-hz 100,200,1000 --duty 1 --k-total 1.6717,2.5076,2.8419 --out /tmp/quad_grid.h5 --force --quiet 2>&1 | grep -v -i warp | tee "$OUT/quad_grid.txt"
 ls -la "$OUT"

@@ -81,6 +81,12 @@ def _summary(result: dict) -> str:
 
 
 def cmd_sweep(args: argparse.Namespace) -> int:
+    if args.model == "quadruped":
+        return _sweep_quadruped(args)
+    if args.drop_height_m is not None or args.k_total is not None:
+        raise ValueError("--drop-height-m/--k-total axes: only with --model quadruped (set drop_height_m or k_total "
+                         "for the leg in a --config file)")
+    args.out = args.out or "outputs/leg_sweep.h5"
     config = _config_from_args(args)
     from .grid import flat_grid
 
@@ -103,6 +109,66 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     if not args.no_plots and shard is None:
         for p in plot_file(result["path"]):
             print(f"figure      {p}")
+    return 0
+
+
+def _sweep_quadruped(args: argparse.Namespace) -> int:
+    """`mjxsweep sweep --model quadruped`: drop height × λ × delay × frequency × duty × K_total on the quadruped."""
+    import numpy as np
+
+    from .config import parse_spec
+
+    flags = {"drop_height_m": args.drop_height_m, "lam": args.lam, "delay_ms": args.delay_ms,
+             "freq_hz": args.freq_hz, "duty": args.duty, "k_total": args.k_total}
+    unsupported = [f for f in ("config", "shard", "resume") if getattr(args, f)] + (["preset"] if args.preset != "paper" else [])
+    if unsupported:
+        raise ValueError(f"--{unsupported[0]}: not supported with --model quadruped (give the axes as flags)")
+    axes = {k: parse_spec(k, v) for k, v in flags.items() if v is not None}
+    out = Path(args.out or "outputs/quadruped_sweep.h5")
+    from .storage import check_writable
+
+    check_writable(out, force=args.force)
+    from .quadruped import normalize_axes, sweep_quadruped, write_quadruped_sweep
+    from .quadruped_cases import load_cases
+
+    settings = load_cases().settings
+    duration = args.duration if args.duration is not None else settings.duration_s
+    shape = [len(v) for v in normalize_axes(axes, settings).values()]  # validates before any compile
+    if args.dry_run:
+        print(f"quadruped grid {' x '.join(map(str, shape))} = {int(np.prod(shape))} configurations, {duration:g} s")
+        return 0
+    _setup_jax(args.device)
+    timings: dict = {}
+    metrics = sweep_quadruped(axes, duration, chunk=args.chunk or 0, device=args.device, progress=not args.quiet,
+                              timings=timings)
+    path = write_quadruped_sweep(out, axes, metrics, duration_s=duration, attrs={"timings": timings,
+                                                                             "device": timings.get("device", "")})
+    n = int(np.prod(shape))
+    print(f"quadruped   drop_height_m x lam x delay_ms x freq_hz x duty x k_total = {' x '.join(map(str, shape))} "
+          f"= {n} configurations, {duration:g} s each")
+    print(f"device      {timings.get('device')}, chunk {timings.get('chunk_size')} x {timings.get('n_chunks')}")
+    print(f"run         {timings.get('run_s', 0):.2f} s (first chunk {timings.get('first_chunk_s', 0):.2f} s, "
+          f"compiled: {timings.get('compiled')})")
+    print(f"viable      {np.mean(metrics['viable']):.1%} of configurations")
+    print(f"output      {path}")
+    return 0
+
+
+def cmd_quadruped(args: argparse.Namespace) -> int:
+    from .storage import check_writable
+
+    check_writable(Path(args.out), force=True)
+    if args.cases:
+        from .quadruped_cases import load_cases
+
+        load_cases(args.cases)  # validate the case file before anything compiles
+    _setup_jax(args.device)
+    from .quadruped import format_case_table, run_cases
+
+    result = run_cases(args.cases, args.out, images=not args.no_images, device=args.device)
+    print(format_case_table(result))
+    if result.get("images_note"):
+        print(result["images_note"])
     return 0
 
 
@@ -221,7 +287,13 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("sweep", help="run the λ × delay × frequency × duty grid of the single leg",
                        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     _add_sweep_args(p)
-    p.add_argument("--out", default="outputs/leg_sweep.h5", help="HDF5 output path")
+    p.add_argument("--model", choices=("leg", "quadruped"), default="leg",
+                   help="the single leg (default) or the quadruped (axes: --drop-height-m, --lam, --delay-ms, "
+                        "--freq-hz, --duty, --k-total)")
+    p.add_argument("--drop-height-m", metavar="SPEC", help="quadruped only: drop heights of the base in m")
+    p.add_argument("--k-total", metavar="SPEC", help="quadruped only: total knee stiffness per knee in Nm/rad")
+    p.add_argument("--out", default=None, help="HDF5 output path (default outputs/leg_sweep.h5, or "
+                   "outputs/quadruped_sweep.h5 with --model quadruped)")
     p.add_argument("--resume", action="store_true", help="continue an interrupted sweep from OUT.partial")
     p.add_argument("--force", action="store_true", help="overwrite an existing output file")
     p.add_argument("--no-plots", action="store_true", help="skip the figures")
@@ -233,6 +305,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--n-devices", type=int, metavar="N", help="shard each chunk over the first N devices of the "
                    "platform (default: all visible)")
     p.set_defaults(func=cmd_sweep)
+    p = sub.add_parser("quadruped", help="the paper's seven quadruped drop cases (verdicts vs the paper, figures, "
+                       "snapshots)", formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    p.add_argument("--cases", metavar="FILE", help="case file (TOML; default: the shipped quadruped_cases.toml)")
+    p.add_argument("--out", default="outputs/quadruped_cases.h5", help="HDF5 output path; figures go next to it")
+    p.add_argument("--no-images", action="store_true", help="skip the offscreen-rendered snapshots")
+    p.add_argument("--device", choices=("cpu", "gpu"), help="JAX device (default: the GPU when JAX sees one)")
+    p.set_defaults(func=cmd_quadruped)
     p = sub.add_parser("merge", help="join the shard files of one grid (from `sweep --shard i/N`) into one file")
     p.add_argument("shards", nargs="+", help="shard files")
     p.add_argument("--out", default="outputs/leg_sweep.h5", help="merged HDF5 output path")

@@ -61,8 +61,13 @@ class FlatGrid:
 
     @property
     def history_len(self) -> int:
-        """Ring-buffer length that covers the longest delay plus the longest hold (static)."""
-        return int(self.delay_steps.max() + self.period_steps.max() + 1)
+        """Ring-buffer length (static) covering the longest delay plus the longest hold, rounded up to a power of
+        two (at least 128): grids whose delays differ but fit the same bucket share one compiled program."""
+        return history_bucket(int(self.delay_steps.max() + self.period_steps.max() + 1))
+
+
+def history_bucket(needed: int) -> int:
+    return max(128, 1 << (needed - 1).bit_length())
 
 
 def flat_grid(config: SweepConfig) -> FlatGrid:

@@ -33,13 +33,14 @@ import mujoco
 import numpy as np
 from ._mjx import mjx
 
-from .config import ConfigError, unknown_key_error
+from .config import K_TOTAL_PAPER, ConfigError, unknown_key_error
 from .controller import ControlParams, controller_init, controller_step
 from .grid import delay_steps as _delay_steps, on_steps as _on_steps, period_steps as _period_steps
 from .metrics import Accumulators, accumulate, accumulators_init, settling_time
-from .quadruped_cases import (K_TOTAL_PAPER, CaseFile, QuadCriteria, QuadSettings, check_value, load_cases,
-                              min_drop_height_m)
+from .quadruped_cases import CaseFile, QuadCriteria, QuadSettings, check_value, load_cases, min_drop_height_m
 from .quadruped_model import QuadLayout, load_quadruped, quad_layout, release_qpos
+from .storage import check_writable, git_commit, now, versions
+from .sweep import chunk_plan, describe_device, pick_device
 
 MAX_SPEED = 1e3  # m/s or rad/s: a run is frozen (and flagged diverged) above this, as in rollout.py
 HISTORY_BUCKET = 128  # physics steps; the knee delay line's length is a multiple of this
@@ -359,18 +360,6 @@ def make_verdict(criteria: QuadCriteria, layout: QuadLayout) -> Verdict:
                    clearance_m=f(criteria.base_contact_clearance_m))
 
 
-def _pick_device(name: str | None) -> jax.Device:
-    from .sweep import pick_device
-
-    return pick_device(name)
-
-
-def _describe_device(device: jax.Device) -> str:
-    from .sweep import describe_device
-
-    return describe_device(device)
-
-
 # ------------------------------------------------------------------------------------------------ the cases
 
 
@@ -396,7 +385,7 @@ def simulate_cases(case_file: CaseFile, *, device: jax.Device | None = None) -> 
     timings["config_steps_per_s"] = batch.size * s.n_steps / timings["run_s"]
     return {"metrics": metrics, "batch": batch, "base_height_m": np.asarray(out.heights),
             "pitch_deg": np.asarray(out.pitch), "roll_deg": np.asarray(out.roll),
-            "snapshot_qpos": np.asarray(out.snapshots), "timings": timings, "device": _describe_device(device),
+            "snapshot_qpos": np.asarray(out.snapshots), "timings": timings, "device": describe_device(device),
             "mj_model": sim.mj_model}
 
 
@@ -413,12 +402,10 @@ def run_cases(cases_path: str | os.PathLike | None = None, out_path: str | os.Pa
     it. Returns a dict: path, rows (one dict per case: inputs, verdict, metrics, paper verdict, agreement),
     metrics (arrays (n_cases,)), timings, device, figures, images, images_note (why images were skipped, or '').
     """
-    from .storage import check_writable, now
-
     case_file = load_cases(cases_path)  # validated before anything compiles
     out = Path(out_path)
     check_writable(out, force=True)
-    dev = _pick_device(device)
+    dev = pick_device(device)
     started, t0 = now(), time.perf_counter()
     res = simulate_cases(case_file, device=dev)
     metrics = res["metrics"]
@@ -428,10 +415,10 @@ def run_cases(cases_path: str | os.PathLike | None = None, out_path: str | os.Pa
     figures = [plot_case(out.parent / f"quadruped_case{n}.png", case_file, i, res) for i, n in enumerate(numbers)]
     image_paths, note = [], ""
     if images:
-        names = [[out.parent / f"quadruped_case{n}_t{_fmt_time(t)}.png" for t in case_file.settings.snapshot_s]
+        names = [[out.parent / f"quadruped_case{n}_t{t:g}.png" for t in case_file.settings.snapshot_s]
                  for n in numbers]
         image_paths, note = render_snapshots(res["mj_model"], res["snapshot_qpos"], names,
-                                             titles=[[f"case {n}, t = {_fmt_time(t)} s" for t in case_file.settings.snapshot_s]
+                                             titles=[[f"case {n}, t = {t:g} s" for t in case_file.settings.snapshot_s]
                                                      for n in numbers])
     res["timings"]["wall_s"] = time.perf_counter() - t0
     write_cases_file(out, case_file, res, paper, agrees, attrs={"start_time": started})
@@ -444,10 +431,6 @@ def run_cases(cases_path: str | os.PathLike | None = None, out_path: str | os.Pa
     return {"path": str(out), "rows": rows, "metrics": metrics, "timings": res["timings"], "device": res["device"],
             "figures": [str(p) for p in figures], "images": [str(p) for p in image_paths], "images_note": note,
             "case_file": case_file}
-
-
-def _fmt_time(t: float) -> str:
-    return f"{t:g}"
 
 
 def format_case_table(result: dict[str, Any]) -> str:
@@ -551,9 +534,7 @@ def sweep_quadruped(axes: dict[str, Any], duration_s: float, chunk: int = 0, dev
     flat = {a: m.ravel() for a, m in zip(QUAD_AXES, mesh)}
     batch = make_batch(settings, **flat)
     timings = timings if timings is not None else {}
-    dev = _pick_device(device)
-    from .sweep import chunk_plan
-
+    dev = pick_device(device)
     plan = chunk_plan(batch.size, chunk, _chunk_limit(dev, settings.n_steps))
     result: dict[str, np.ndarray] = {}
     from tqdm import tqdm
@@ -580,7 +561,7 @@ def sweep_quadruped(axes: dict[str, Any], duration_s: float, chunk: int = 0, dev
                 result.setdefault(k, np.empty(batch.size, v.dtype))[start:stop] = v
             bar.update(stop - start)
     timings.update(compiled=simulate_quad._cache_size() > before, chunk_size=plan.chunk_size, n_chunks=plan.n_chunks,
-                   device=_describe_device(dev))
+                   device=describe_device(dev))
     return {k: result[k].reshape(shape) for k in QUAD_METRICS}
 
 
@@ -613,8 +594,6 @@ def _write_h5(path: Path, fmt: str, dims: tuple[str, ...], axis_values: dict[str
               extra=None) -> Path:
     """HDF5 with storage.py's conventions: dimension scales, units/description, config JSON, versions, atomic write."""
     import h5py
-
-    from .storage import git_commit, now, versions
 
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + ".tmp")

@@ -13,7 +13,7 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
-from .config import K_TOTAL_PAPER, ConfigError, unknown_key_error
+from .config import ConfigError, unknown_key_error
 
 CASES_TOML = "quadruped_cases.toml"
 
@@ -197,9 +197,10 @@ def parse_cases(data: dict[str, Any], path: str = "") -> CaseFile:
         for key in raw:
             if key not in fields:
                 raise ConfigError(f"{where}{unknown_key_error(key, list(fields))}")
-        missing = [n for n, f in fields.items() if f.default is dataclasses.MISSING and n not in raw]
+        required = [n for n, f in fields.items() if f.default is dataclasses.MISSING]
+        missing = [n for n in required if n not in raw]
         if missing:
-            raise ConfigError(f"{where}{missing[0]}: missing; every case needs {', '.join(n for n in fields if fields[n].default is dataclasses.MISSING)}")
+            raise ConfigError(f"{where}{missing[0]}: missing; every case needs {', '.join(required)}")
         number = raw["case"]
         if isinstance(number, bool) or not isinstance(number, int) or number < 0:
             raise ConfigError(f"{where}case: expected a non-negative integer, got {number!r}")
@@ -234,5 +235,5 @@ def load_cases(path: str | Path | None = None) -> CaseFile:
     return parse_cases(data, str(path))
 
 
-__all__ = ["CaseFile", "QuadCase", "QuadCriteria", "QuadSettings", "K_TOTAL_PAPER", "default_cases_path", "load_cases",
-           "parse_cases", "check_value"]
+__all__ = ["CaseFile", "QuadCase", "QuadCriteria", "QuadSettings", "check_value", "default_cases_path", "load_cases",
+           "min_drop_height_m", "parse_cases"]

@@ -242,8 +242,9 @@ def solver_check(case_file=None, *, iterations: int = 100, ls_iterations: int = 
     for case in case_file.cases:
         a = native_case(capped, case, s, layout)
         b = native_case(converged, case, s, layout)
-        rows.append({"case": case.case, "max_dh_landing_m": float(np.nanmax(np.abs(a["heights"][:n_cmp] - b["heights"][:n_cmp]))),
-                     "max_dh_run_m": float(np.nanmax(np.abs(a["heights"] - b["heights"]))),
+        dh = np.abs(a["heights"] - b["heights"])
+        rows.append({"case": case.case, "max_dh_landing_m": float(np.nanmax(dh[:n_cmp])),
+                     "max_dh_run_m": float(np.nanmax(dh)),
                      "capped": native_verdict(a, case_file.criteria, layout, s.timestep_s),
                      "converged": native_verdict(b, case_file.criteria, layout, s.timestep_s)})
     return rows

@@ -15,8 +15,7 @@ import pytest
 
 from mjxsweep.config import ConfigError
 from mjxsweep.quadruped_cases import default_cases_path, load_cases, parse_cases
-from mjxsweep.quadruped_model import (LEGS, load_quadruped, native_case, native_verdict, quad_layout,
-                                      standing_knee_deg)
+from mjxsweep.quadruped_model import load_quadruped, native_case, native_verdict, quad_layout, standing_knee_deg
 
 # MJX (float32) vs MuJoCo C (float64), same model and solver settings, base height:
 TOL_SHORT_M = 5e-5  # over the first 0.3 s (fall and first impact; measured ≤ 0.0005 mm)

@@ -53,12 +53,20 @@ def test_status_is_consistent_with_metrics(small_sweep, small_config):
     assert np.all(small_sweep.metrics["motor_energy_j"][small_sweep.metrics["status"] >= 0] >= 0)
 
 
-def test_same_size_grid_does_not_recompile(small_sweep, small_config):
-    before = simulate_chunk._cache_size()
-    other = make_config({**small_config.to_dict(), "lam": [0.1, 0.6, 0.9], "delay_ms": [5.0, 15.0, 35.0],
+def test_same_size_grid_does_not_recompile(small_config, monkeypatch):
+    import mjxsweep.sweep as sweep_module
+
+    traces = []
+    real = sweep_module.rollout
+    monkeypatch.setattr(sweep_module, "rollout", lambda *a: traces.append(1) or real(*a))  # runs only when tracing
+    first = make_config({**small_config.to_dict(), "duration_s": 0.7})  # a shape no other test compiles
+    run_sweep(first, progress=False)
+    assert traces, "the counter must see the first trace"
+    n = len(traces)
+    other = make_config({**first.to_dict(), "lam": [0.1, 0.6, 0.9], "delay_ms": [5.0, 15.0, 35.0],
                          "freq_hz": [100.0, 250.0]})
     res = run_sweep(other, progress=False)
-    assert simulate_chunk._cache_size() == before
+    assert len(traces) == n, "a second grid of the same size was traced (and compiled) again"
     assert res.metrics["viable"].shape == (36,)
 
 
