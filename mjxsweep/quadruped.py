@@ -39,8 +39,8 @@ from .grid import delay_steps as _delay_steps, on_steps as _on_steps, period_ste
 from .metrics import Accumulators, accumulate, accumulators_init, settling_time
 from .quadruped_cases import CaseFile, QuadCriteria, QuadSettings, check_value, load_cases, min_drop_height_m
 from .quadruped_model import QuadLayout, load_quadruped, quad_layout, release_qpos
-from .storage import check_writable, git_commit, now, versions
-from .sweep import chunk_plan, describe_device, pick_device
+from .storage import check_writable, now, write_gridded
+from .sweep import auto_chunk_limit, chunk_plan, describe_device, pick_device
 
 MAX_SPEED = 1e3  # m/s or rad/s: a run is frozen (and flagged diverged) above this, as in rollout.py
 HISTORY_BUCKET = 128  # physics steps; the knee delay line's length is a multiple of this
@@ -496,14 +496,8 @@ def quad_axis_values(axes: dict[str, tuple[float, ...]], timestep_s: float) -> d
 
 
 def _chunk_limit(device: jax.Device, n_steps: int) -> int:
-    """Largest chunk: CPU a fixed size; GPU half its free memory over (kept heights + XLA's working set, ≈ 32 KB)."""
-    if device.platform == "cpu":
-        return CPU_MAX_CHUNK
-    stats = device.memory_stats() or {}
-    free = stats.get("bytes_limit", 0) - stats.get("bytes_in_use", 0)
-    if free <= 0:
-        return 16_384
-    return int(max(256, min(GPU_MAX_CHUNK, 0.5 * free // (4 * n_steps + 32_768))))
+    """The sweep's memory-based limit, with the quadruped's larger working set (≈ 32 KB per configuration)."""
+    return auto_chunk_limit(device, n_steps, per_config_bytes=4 * n_steps + 32_768)
 
 
 def sweep_quadruped(axes: dict[str, Any], duration_s: float, chunk: int = 0, device: str | None = None, *,
@@ -592,40 +586,11 @@ def _as_dict(obj) -> dict[str, Any]:
 def _write_h5(path: Path, fmt: str, dims: tuple[str, ...], axis_values: dict[str, np.ndarray],
               axis_units: dict[str, str], metrics: dict[str, np.ndarray], config: dict[str, Any], attrs: dict[str, Any],
               extra=None) -> Path:
-    """HDF5 with storage.py's conventions: dimension scales, units/description, config JSON, versions, atomic write."""
-    import h5py
-
+    """The quadruped's files in storage.py's one layout (dimension scales, units, provenance, atomic write)."""
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
-    shape = tuple(len(axis_values[d]) for d in dims)
-    with h5py.File(tmp, "w") as fh:
-        fh.attrs["format"] = fmt
-        scales = []
-        for name in dims:
-            ds = fh.create_dataset(name, data=axis_values[name])
-            ds.attrs["units"] = axis_units[name]
-            ds.make_scale(name)
-            scales.append(ds)
-        for name, (units, desc) in QUAD_METRICS.items():
-            if name not in metrics:
-                continue
-            ds = fh.create_dataset(name, data=np.asarray(metrics[name]).reshape(shape))
-            ds.attrs["units"] = units
-            ds.attrs["description"] = desc
-            if name == "status":
-                ds.attrs["codes"] = json.dumps(QUAD_STATUS_TABLE)
-            for i, sc in enumerate(scales):
-                ds.dims[i].attach_scale(sc)
-        if extra is not None:
-            extra(fh, scales)
-        fh.attrs["config"] = json.dumps(config)
-        fh.attrs["versions"] = json.dumps(versions())
-        fh.attrs["git_commit"] = git_commit()
-        fh.attrs["end_time"] = now()
-        for k, v in attrs.items():
-            fh.attrs[k] = json.dumps(v) if isinstance(v, (dict, list)) else v
-    os.replace(tmp, path)
-    return path
+    scales_first = None if extra is None else (lambda fh: extra(fh, [fh[d] for d in dims]))
+    return write_gridded(path, fmt, {d: axis_values[d] for d in dims}, axis_units, metrics, QUAD_METRICS,
+                         QUAD_STATUS_TABLE, config, attrs, extra=scales_first)
 
 
 CASE_INPUTS = {"k_total": ("Nm/rad", "total knee stiffness per knee (passive + active)"),

@@ -278,31 +278,54 @@ def merge_shards(paths: list[str | Path], out: str | Path, force: bool = False) 
     return write_results(out, config, metrics, reference, traj, traj_dt, {"merged_from": times, "device": "merged"})
 
 
-def write_results(path: Path, config: SweepConfig, metrics: dict[str, np.ndarray], reference: dict[str, Any] | None,
-                  trajectories: dict[int, np.ndarray], traj_dt_s: float, attrs: dict[str, Any]) -> Path:
-    """Write a finished results file atomically (a `.tmp` sibling, then os.replace)."""
+def write_gridded(path: Path, fmt: str, axes: dict[str, np.ndarray], axis_units: dict[str, str],
+                  metrics: dict[str, np.ndarray], specs: dict[str, tuple[str, str]], status_codes: dict[int, str],
+                  config: dict[str, Any], attrs: dict[str, Any], extra=None) -> Path:
+    """The one HDF5 layout of mjxsweep, written atomically (a `.tmp` sibling, then os.replace).
+
+    `axes` (in dimension order) become dimension scales with `units`; each metric in `specs` (name -> (units,
+    description)) becomes a dataset of the axes' shape attached to them; `extra(fh)` may add groups; provenance
+    (config JSON, versions, git commit, end time) and `attrs` go on the root.
+    """
     path = Path(path)
     tmp = path.with_name(path.name + ".tmp")
-    shape = config.grid_shape
-    axes = axis_values(config)
+    shape = tuple(len(v) for v in axes.values())
     with h5py.File(tmp, "w") as fh:
-        fh.attrs["format"] = FORMAT
+        fh.attrs["format"] = fmt
         scales = []
-        for name in DIMS:
-            ds = fh.create_dataset(name, data=axes[name])
-            ds.attrs["units"] = AXIS_UNITS[name]
+        for name, values in axes.items():
+            ds = fh.create_dataset(name, data=values)
+            ds.attrs["units"] = axis_units[name]
             ds.make_scale(name)
             scales.append(ds)
-        for name, (units, desc) in METRICS.items():
+        for name, (units, desc) in specs.items():
             if name not in metrics:
                 continue
             ds = fh.create_dataset(name, data=np.asarray(metrics[name]).reshape(shape), compression="gzip", shuffle=True)
             ds.attrs["units"] = units
             ds.attrs["description"] = desc
             if name == "status":
-                ds.attrs["codes"] = json.dumps(STATUS_TABLE)
+                ds.attrs["codes"] = json.dumps(status_codes)
             for i, sc in enumerate(scales):
                 ds.dims[i].attach_scale(sc)
+        if extra is not None:
+            extra(fh)
+        fh.attrs["config"] = json.dumps(config)
+        fh.attrs["versions"] = json.dumps(versions())
+        fh.attrs["git_commit"] = git_commit()
+        fh.attrs["end_time"] = now()
+        for k, v in attrs.items():
+            fh.attrs[k] = json.dumps(v) if isinstance(v, (dict, list)) else v
+    os.replace(tmp, path)
+    return path
+
+
+def write_results(path: Path, config: SweepConfig, metrics: dict[str, np.ndarray], reference: dict[str, Any] | None,
+                  trajectories: dict[int, np.ndarray], traj_dt_s: float, attrs: dict[str, Any]) -> Path:
+    """Write a finished leg-sweep file (layout: module docstring) atomically."""
+    axes = axis_values(config)
+
+    def groups(fh) -> None:
         if reference is not None:
             g = fh.create_group("reference")
             for k, v in reference["metrics"].items():
@@ -313,19 +336,12 @@ def write_results(path: Path, config: SweepConfig, metrics: dict[str, np.ndarray
             g = fh.create_group("trajectories")
             g.attrs["dt_s"] = traj_dt_s
             g.create_dataset("flat_index", data=idx)
-            sub = np.unravel_index(idx, shape)
-            for name, s in zip(DIMS, sub):
-                g.create_dataset(name, data=axes[name][s])
+            for name, sub in zip(DIMS, np.unravel_index(idx, config.grid_shape)):
+                g.create_dataset(name, data=axes[name][sub])
             g.create_dataset("hip_height_m", data=np.stack([trajectories[i] for i in idx]).astype(np.float32))
-        fh.attrs["config"] = json.dumps(config.to_dict())
-        fh.attrs["config_digest"] = config_digest(config)
-        fh.attrs["versions"] = json.dumps(versions())
-        fh.attrs["git_commit"] = git_commit()
-        fh.attrs["end_time"] = now()
-        for k, v in attrs.items():
-            fh.attrs[k] = json.dumps(v) if isinstance(v, (dict, list)) else v
-    os.replace(tmp, path)
-    return path
+
+    return write_gridded(path, FORMAT, {n: axes[n] for n in DIMS}, AXIS_UNITS, metrics, METRICS, STATUS_TABLE,
+                         config.to_dict(), {"config_digest": config_digest(config), **attrs}, extra=groups)
 
 
 def read_results(path: str | Path) -> dict[str, Any]:

@@ -106,15 +106,17 @@ def bytes_per_config(n_steps: int) -> int:
     return 4 * n_steps + 12 * 1024
 
 
-def auto_chunk_limit(device: jax.Device, n_steps: int) -> int:
-    """Largest chunk for this device: GPU from its free memory (half of it), CPU a fixed size that keeps caches warm."""
+def auto_chunk_limit(device: jax.Device, n_steps: int, per_config_bytes: int | None = None) -> int:
+    """Largest chunk for this device: on a GPU half its free memory over the bytes per configuration (default: the
+    leg's), on a CPU a fixed size that keeps the caches warm."""
     if device.platform == "cpu":
         return CPU_MAX_CHUNK
+    per_config = per_config_bytes or bytes_per_config(n_steps)
     stats = device.memory_stats() or {}
     free = stats.get("bytes_limit", 0) - stats.get("bytes_in_use", 0)
     if free <= 0:
-        return 65_536
-    return int(max(1024, min(GPU_MAX_CHUNK, 0.5 * free // bytes_per_config(n_steps))))
+        return 16_384
+    return int(max(256, min(GPU_MAX_CHUNK, 0.5 * free // per_config)))
 
 
 def chunk_plan(total_rows: int, chunk: int, limit: int, multiple: int = 1) -> ChunkPlan:
