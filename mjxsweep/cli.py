@@ -37,7 +37,7 @@ def _config_from_args(args: argparse.Namespace):
 
     overrides = dict(PRESETS[args.preset])
     overrides.update(load_toml(args.config) if args.config else {})
-    for key, flag in AXIS_FLAGS.items():
+    for key in AXIS_FLAGS:
         text = getattr(args, key)
         if text is not None:
             overrides[key] = parse_spec(key, text)

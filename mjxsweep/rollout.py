@@ -38,7 +38,7 @@ class RunSpec:
     history_len: int
     final_steps: int
     dt: float
-    traj_stride: int = 10  # decimation of returned hip trajectories (steps)
+    traj_stride: int = 10  # decimation of kept hip trajectories (steps); sweep.TRAJ_STRIDE
 
 
 class RunOutput(NamedTuple):

@@ -12,24 +12,24 @@ import math
 import os
 import time
 from pathlib import Path
-from typing import Callable, Iterator
+from typing import Iterator
 
 import jax
 import jax.numpy as jnp
 import mujoco
 import numpy as np
-from ._mjx import mjx
 
+from ._mjx import mjx
 from .config import SweepConfig
 from .controller import ControlParams
 from .grid import FlatGrid, flat_grid
-from .metrics import METRICS, Criteria
+from .metrics import Criteria
 from .model import LegLayout, initial_qpos, leg_layout, load_model
 from .rollout import LegParams, RunOutput, RunSpec, rollout, run_metrics
 
 BACKENDS = ("mjx", "native")
-MAX_TRAJ_PER_CHUNK = 64
-TRAJ_STRIDE = 10  # kept trajectories are decimated to every 10th physics step  # static number of trajectory rows a chunk can return
+MAX_TRAJ_PER_CHUNK = 64  # static number of trajectory rows a chunk can return
+TRAJ_STRIDE = RunSpec.traj_stride  # kept trajectories are decimated to every 10th physics step
 CPU_MAX_CHUNK = 8192
 GPU_MAX_CHUNK = 262_144
 

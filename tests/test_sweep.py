@@ -1,6 +1,5 @@
 """The sweep end to end on a small grid: verdicts, the reference, recompilation, divergence."""
 
-import math
 
 import jax.numpy as jnp
 import numpy as np
