@@ -326,8 +326,8 @@ def run_sweep(config: SweepConfig, *, device: str | None = None, backend: str = 
                        timings=timings, chunk_size=plan_for(config, devs).chunk_size, backend=backend)
 
 
-# Measured configuration-steps per second (BENCHMARKS.md), used only for --dry-run estimates.
-ESTIMATED_THROUGHPUT = {("cpu", "native"): 2.3e5, ("cpu", "mjx"): 1.4e5, ("gpu", "mjx"): 4.0e7}
+# Measured configuration-steps per second (BENCHMARKS.md: 2-core CPU, one H100 at large batch), for --dry-run only.
+ESTIMATED_THROUGHPUT = {("cpu", "native"): 2.8e5, ("cpu", "mjx"): 1.1e5, ("gpu", "mjx"): 4.0e7}
 
 
 def dry_run_report(config: SweepConfig, *, device: str | None = None, backend: str = "auto",
