@@ -39,6 +39,7 @@ class RunSpec:
     final_steps: int
     dt: float
     traj_stride: int = 10  # decimation of kept hip trajectories (steps); sweep.TRAJ_STRIDE
+    unroll: int = 1  # physics steps per scan iteration (a GPU launch-overhead knob; benchmarks/gpu_ab.py)
 
 
 class RunOutput(NamedTuple):
@@ -77,7 +78,8 @@ def rollout(model: mjx.Model, data0: mjx.Data, params: LegParams, spec: RunSpec)
 
     ctrl0 = controller_init(spec.history_len, data0.qpos[lay.knee_qpos])
     acc0: Accumulators = accumulators_init(data0.qpos[lay.rail_qpos])
-    (_, _, acc), heights = jax.lax.scan(physics_step, (data0, ctrl0, acc0), None, length=spec.n_steps)
+    (_, _, acc), heights = jax.lax.scan(physics_step, (data0, ctrl0, acc0), None, length=spec.n_steps,
+                                        unroll=spec.unroll)
     return RunOutput(heights=heights, acc=acc)
 
 
