@@ -178,16 +178,22 @@ def make_config(overrides: dict[str, Any] | None = None, base: SweepConfig | Non
     return validate(dataclasses.replace(base or SweepConfig(), **values))
 
 
-def load_toml(path: str | Path) -> dict[str, Any]:
-    """Read a TOML config file into a dict of overrides (validated later by make_config)."""
+def read_toml(path: str | Path, field: str) -> dict[str, Any]:
+    """Parse a TOML file; a missing or malformed file is a ConfigError naming `field`."""
     path = Path(path)
     try:
         with path.open("rb") as fh:
-            data = tomllib.load(fh)
+            return tomllib.load(fh)
     except FileNotFoundError:
-        raise ConfigError(f"config: file {str(path)!r} does not exist") from None
+        raise ConfigError(f"{field}: file {str(path)!r} does not exist") from None
     except tomllib.TOMLDecodeError as err:
-        raise ConfigError(f"config: {path} is not valid TOML: {err}") from None
+        raise ConfigError(f"{field}: {path} is not valid TOML: {err}") from None
+
+
+def load_toml(path: str | Path) -> dict[str, Any]:
+    """Read a TOML config file into a dict of overrides (validated later by make_config)."""
+    path = Path(path)
+    data = read_toml(path, "config")
     if "sweep" in data and isinstance(data["sweep"], dict):  # allow a [sweep] table as well as top-level keys
         data = {**{k: v for k, v in data.items() if k != "sweep"}, **data["sweep"]}
     if "model" in data and data["model"] and not Path(data["model"]).is_absolute():

@@ -8,12 +8,11 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import tomllib
 from importlib import resources
 from pathlib import Path
 from typing import Any
 
-from .config import ConfigError, unknown_key_error
+from .config import ConfigError, read_toml, unknown_key_error
 
 CASES_TOML = "quadruped_cases.toml"
 
@@ -222,13 +221,7 @@ def parse_cases(data: dict[str, Any], path: str = "") -> CaseFile:
 def load_cases(path: str | Path | None = None) -> CaseFile:
     """Read and validate a case file (default: the shipped paper cases)."""
     path = Path(path) if path else default_cases_path()
-    try:
-        with path.open("rb") as fh:
-            data = tomllib.load(fh)
-    except FileNotFoundError:
-        raise ConfigError(f"cases: file {str(path)!r} does not exist") from None
-    except tomllib.TOMLDecodeError as err:
-        raise ConfigError(f"cases: {path} is not valid TOML: {err}") from None
+    data = read_toml(path, "cases")
     settings = data.get("settings")
     if isinstance(settings, dict) and settings.get("model") and not Path(settings["model"]).is_absolute():
         data["settings"] = {**settings, "model": str((path.parent / settings["model"]).resolve())}
