@@ -200,6 +200,13 @@ def critical_delay(inertia, damping, k_passive, k_active, mgl) -> float:
     that stabilises at some τ > 0 is not looked for), math.inf when it is stable at τ = 0 and no root ever reaches
     the axis (K_a = 0, or no crossing frequency). K_a < 0 (positive feedback) is handled by the same formulas.
     """
+    return _delay_margin(inertia, damping, k_passive, k_active, mgl, lambda psi: psi)
+
+
+def _delay_margin(inertia, damping, k_passive, k_active, mgl, phase_to_x) -> float:
+    """Smallest τ = x(ψ(ω)) / ω over the crossing frequencies ω, where `phase_to_x` maps the phase ψ a crossing
+    needs to the ωτ that supplies it (the identity for the true delay, the Padé phase inverse for its model);
+    0.0 when unstable without delay, math.inf when no crossing is reachable."""
     inertia, damping, k_passive, k_active, mgl = _check_plant(inertia, damping, k_passive, k_active, mgl)
     k0 = k_passive + mgl
     if not _stable_without_delay(inertia, damping, k0 + k_active):
@@ -210,8 +217,9 @@ def critical_delay(inertia, damping, k_passive, k_active, mgl) -> float:
     for omega in _crossing_frequencies(inertia, damping, k0, k_active):
         psi = _crossing_phase(inertia, damping, k0, k_active, omega)
         # ψ = 0 would be a root on the axis at τ = 0, excluded by the stability test; guard against round-off.
-        tau = (psi if psi > 1e-12 else 2.0 * np.pi) / omega
-        best = min(best, float(tau))
+        x = phase_to_x(psi if psi > 1e-12 else 2.0 * np.pi)
+        if math.isfinite(x):
+            best = min(best, float(x / omega))
     return best
 
 
@@ -242,20 +250,8 @@ def pade_critical_delay(inertia, damping, k_passive, k_active, mgl, order=3) -> 
     condition uses the Padé phase lag, which saturates at order·π, instead of ωτ. Returns 0.0 / math.inf in the same
     cases as `critical_delay`. Cross-checked against a brute-force pole scan in the tests.
     """
-    inertia, damping, k_passive, k_active, mgl = _check_plant(inertia, damping, k_passive, k_active, mgl)
     order = _check_order(order)
-    k0 = k_passive + mgl
-    if not _stable_without_delay(inertia, damping, k0 + k_active):
-        return 0.0
-    if k_active == 0.0:
-        return math.inf
-    best = math.inf
-    for omega in _crossing_frequencies(inertia, damping, k0, k_active):
-        psi = _crossing_phase(inertia, damping, k0, k_active, omega)
-        x = _allpass_phase_inverse(psi if psi > 1e-12 else 2.0 * np.pi, order)
-        if math.isfinite(x):
-            best = min(best, x / float(omega))
-    return best
+    return _delay_margin(inertia, damping, k_passive, k_active, mgl, lambda psi: _allpass_phase_inverse(psi, order))
 
 
 # --------------------------------------------------------------------------------------------- sampled-data loop

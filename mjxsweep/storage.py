@@ -189,7 +189,8 @@ class PartialWriter:
     def close(self) -> None:
         self.fh.close()
 
-    def finalize(self, attrs: dict[str, Any], traj_dt_s: float, out_path: Path | None = None) -> Path:
+    def finalize(self, attrs: dict[str, Any], traj_dt_s: float, out_path: Path | None = None,
+                 contents: tuple[dict, dict] | None = None) -> Path:
         """Write the finished file next to the target, rename it into place, delete the partial file.
 
         A shard's partial file is itself the shard file: it is stamped and renamed into place.
@@ -198,7 +199,7 @@ class PartialWriter:
             return self._finalize_shard(attrs, traj_dt_s, Path(out_path or self.path))
         if not self.done.all():
             raise StorageError(f"{self.partial}: {int((~self.done).sum())} configurations are not computed yet")
-        metrics, traj = self.read_all()
+        metrics, traj = contents or self.read_all()  # a caller that already read them passes them in
         ref = self.reference
         attrs = {"start_time": self.fh.attrs["start_time"], **attrs}
         self.close()

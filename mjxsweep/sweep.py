@@ -425,8 +425,9 @@ def sweep_to_file(config: SweepConfig, out: str | os.PathLike, *, device: str | 
         timings["wall_s"] = time.perf_counter() - started
         attrs = {"device": describe_devices(devs), "backend": backend, "timings": timings,
                  "chunk_size": plan.chunk_size, "n_chunks": plan.n_chunks, "traj_stride_steps": TRAJ_STRIDE}
-        metrics, _ = writer.read_all()
-        path = writer.finalize(attrs, traj_dt_s=config.timestep_s * TRAJ_STRIDE)
+        contents = writer.read_all()  # read once: for the summary and for the finished file
+        metrics = contents[0]
+        path = writer.finalize(attrs, traj_dt_s=config.timestep_s * TRAJ_STRIDE, contents=contents)
     except BaseException:
         if writer.fh.id.valid:
             writer.close()
