@@ -56,6 +56,7 @@ def _summary(result: dict) -> str:
     cfg = result["config"]
     t = result["timings"]
     n_run = result.get("n_run", cfg.n_configs)
+    n_sim = int(t.get("n_simulated", n_run))
     shard = result.get("shard")
     lines = [
         f"grid        {' x '.join(map(str, cfg.grid_shape))} = {cfg.n_configs} configurations, "
@@ -63,8 +64,8 @@ def _summary(result: dict) -> str:
         + (f"; shard {shard[0]}/{shard[1]}: {n_run} of them" if shard else ""),
         f"device      {result['device']}, backend {result['backend']}, chunk {result['chunk_size']} x {result['n_chunks']}",
         f"compile     {t.get('compile_s', 0.0):.2f} s",
-        f"run         {t.get('run_s', 0.0):.2f} s  ({n_run * cfg.n_steps / max(t.get('run_s', 1e-9), 1e-9):.3g} "
-        f"configuration-steps/s)",
+        f"run         {t.get('run_s', 0.0):.2f} s  ({n_sim} simulations for {n_run} configurations: "
+        f"{n_sim * cfg.n_steps / max(t.get('run_s', 1e-9), 1e-9):.3g} simulated configuration-steps/s)",
         f"output      {result['path']}",
     ]
     status = np.bincount(np.asarray(result["metrics"]["status"], int), minlength=4)
@@ -101,10 +102,12 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     from .sweep import dry_run_report, sweep_to_file
 
     if args.dry_run:
-        print(dry_run_report(config, device=args.device, backend=args.backend, n_devices=args.n_devices, shard=shard))
+        print(dry_run_report(config, device=args.device, backend=args.backend, n_devices=args.n_devices, shard=shard,
+                             dedupe=not args.no_dedupe))
         return 0
     result = sweep_to_file(config, args.out, device=args.device, backend=args.backend, resume=args.resume,
-                           force=args.force, progress=not args.quiet, n_devices=args.n_devices, shard=shard)
+                           force=args.force, progress=not args.quiet, n_devices=args.n_devices, shard=shard,
+                           dedupe=not args.no_dedupe)
     print(_summary(result))
     if not args.no_plots and shard is None:
         for p in plot_file(result["path"]):
@@ -297,6 +300,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--resume", action="store_true", help="continue an interrupted sweep from OUT.partial")
     p.add_argument("--force", action="store_true", help="overwrite an existing output file")
     p.add_argument("--no-plots", action="store_true", help="skip the figures")
+    p.add_argument("--no-dedupe", action="store_true", help="simulate every configuration, also those identical to "
+                   "their neighbour (same λ and whole-step delay, period and motor window; any of them at λ = 1)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--dry-run", action="store_true", help="print the grid size, chunk plan, memory and time estimates; "
                    "run nothing")

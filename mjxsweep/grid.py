@@ -95,3 +95,20 @@ def axis_values(config: SweepConfig) -> dict[str, np.ndarray]:
             "freq_hz": 1.0 / (period_steps(np.array(config.freq_hz), dt) * dt),
             "duty": np.array(config.duty, dtype=np.float64),
         }
+
+
+def run_starts(grid: FlatGrid, lo: int = 0, hi: int | None = None) -> np.ndarray:
+    """Flat indices in [lo, hi) where a run of identical simulations begins; (n_runs,) int64, starting with lo.
+
+    Two neighbouring configurations (C order) are the same simulation when their λ and whole-step delay, period and
+    motor window agree: e.g. every duty at 1 kHz (the window is one step), or duties that round to the same window.
+    At λ = 1 the motor is off (K_active = 0), so delay, rate and duty do not matter at all. The sweep simulates the
+    first configuration of each run and copies its metrics to the rest of the run.
+    """
+    hi = grid.size if hi is None else hi
+    motor_off = grid.lam[lo:hi] == 1.0
+    key = np.stack([grid.lam[lo:hi].view(np.int32)] + [np.where(motor_off, 0, a[lo:hi])
+                                                      for a in (grid.delay_steps, grid.period_steps, grid.on_steps)])
+    new = np.ones(hi - lo, bool)
+    new[1:] = (key[:, 1:] != key[:, :-1]).any(axis=0)
+    return lo + np.flatnonzero(new).astype(np.int64)

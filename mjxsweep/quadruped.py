@@ -35,6 +35,7 @@ from ._mjx import mjx
 
 from .config import K_TOTAL_PAPER, ConfigError, unknown_key_error
 from .controller import ControlParams, controller_init, controller_step
+from .fast_step import fast_step
 from .grid import delay_steps as _delay_steps, on_steps as _on_steps, period_steps as _period_steps
 from .metrics import Accumulators, accumulate, accumulators_init, settling_time
 from .quadruped_cases import CaseFile, QuadCriteria, QuadSettings, check_value, load_cases, min_drop_height_m
@@ -170,7 +171,7 @@ def quad_rollout(model: mjx.Model, data0: mjx.Data, params: QuadParams, spec: Qu
             ctrl, motor = knees_step(params.control, ctrl, q)
         spring = -params.k_passive * (q - q_ref)
         applied = data.qfrc_applied.at[kd].set(spring + motor.torque)
-        with jax.named_scope("physics"):
+        with jax.named_scope("physics"), fast_step():
             stepped = mjx.step(model, data.replace(qfrc_applied=applied))
         ok = (jnp.all(jnp.isfinite(stepped.qpos)) & jnp.all(jnp.isfinite(stepped.qvel))
               & jnp.all(jnp.abs(stepped.qvel) < MAX_SPEED))

@@ -13,6 +13,7 @@ import jax.numpy as jnp
 from ._mjx import mjx
 
 from .controller import ControlParams, controller_init, controller_step
+from .fast_step import fast_step
 from .metrics import Accumulators, Criteria, accumulate, accumulators_init, summarize
 from .model import LegLayout
 
@@ -40,6 +41,10 @@ class RunSpec:
     dt: float
     traj_stride: int = 10  # decimation of kept hip trajectories (steps); sweep.TRAJ_STRIDE
     unroll: int = 1  # physics steps per scan iteration (a GPU launch-overhead knob; benchmarks/gpu_ab.py)
+    unrolled_cholesky: bool = True  # fast_step: unrolled Cholesky for MJX's small matrices (False: library calls)
+    masked_solver_loop: bool = True  # fast_step: the solver loop as opt.iterations masked iterations (False: MJX's)
+    unroll_line_search: bool = True  # fast_step: with masked_solver_loop, unroll MJX's line-search scan (GPU: 16 %
+    # faster at batch 4725; CPU: 1.6x slower, so sweep.prepare turns it off there)
 
 
 class RunOutput(NamedTuple):
@@ -59,7 +64,8 @@ def rollout(model: mjx.Model, data0: mjx.Data, params: LegParams, spec: RunSpec)
             ctrl, motor = controller_step(params.control, ctrl, q)
         spring = -params.k_passive * (q - q_ref)
         applied = data.qfrc_applied.at[lay.knee_dof].set(spring + motor.torque)
-        with jax.named_scope("physics"):
+        iterations = model.opt.iterations if spec.masked_solver_loop else None
+        with jax.named_scope("physics"), fast_step(spec.unrolled_cholesky, iterations, spec.unroll_line_search):
             stepped = mjx.step(model, data.replace(qfrc_applied=applied))
         ok = (jnp.all(jnp.isfinite(stepped.qpos)) & jnp.all(jnp.isfinite(stepped.qvel))
               & jnp.all(jnp.abs(stepped.qvel) < MAX_SPEED))

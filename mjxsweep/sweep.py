@@ -12,7 +12,7 @@ import math
 import os
 import time
 from pathlib import Path
-from typing import Iterator
+from typing import Iterator, NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -22,7 +22,7 @@ import numpy as np
 from ._mjx import mjx
 from .config import SweepConfig
 from .controller import ControlParams
-from .grid import FlatGrid, flat_grid
+from .grid import FlatGrid, flat_grid, run_starts
 from .metrics import Criteria
 from .model import LegLayout, initial_qpos, leg_layout, load_model
 from .rollout import LegParams, RunOutput, RunSpec, rollout, run_metrics
@@ -54,8 +54,10 @@ def prepare(config: SweepConfig, history_len: int, device: jax.Device | None = N
     mujoco.mj_forward(mj_model, mj_data)
     model = mjx.put_model(mj_model, device=device)
     data0 = mjx.put_data(mj_model, mj_data, device=device)
+    platform = (device or jax.devices()[0]).platform
     spec = RunSpec(layout=layout, n_steps=config.n_steps, history_len=history_len,
-                   final_steps=max(1, int(round(config.final_window_s / config.timestep_s))), dt=config.timestep_s)
+                   final_steps=max(1, int(round(config.final_window_s / config.timestep_s))), dt=config.timestep_s,
+                   unroll_line_search=platform != "cpu")
     return Simulator(mj_model=mj_model, model=model, data0=data0, layout=layout, spec=spec)
 
 
@@ -77,12 +79,28 @@ def simulate_chunk(model: mjx.Model, data0: mjx.Data, params: LegParams, spec: R
     return jax.vmap(rollout, in_axes=(None, None, 0, None))(model, data0, params, spec)
 
 
+class Verdict(NamedTuple):
+    """The inputs of the verdict (host scalars or traced float32; changing them does not recompile)."""
+
+    settle_band: float  # half-width of the settling band, fraction of (drop height − reference final height)
+    drop_height_m: float
+    max_settling_s: float
+    min_final_height_m: float
+    reference_final_m: float  # final hip height of the λ = 1 reference; NaN: take it from row 0 of this chunk
+
+
 @functools.partial(jax.jit, static_argnames=("spec",))
-def summarize_chunk(out: RunOutput, criteria: Criteria, traj_rows: jax.Array, spec: RunSpec):
-    """Metrics of a simulated chunk, and the decimated hip trajectories of rows `traj_rows` (S,)."""
+def summarize_chunk(out: RunOutput, verdict: Verdict, traj_rows: jax.Array, spec: RunSpec):
+    """Metrics of a simulated chunk, the decimated hip trajectories of rows `traj_rows` (S,), and the reference's
+    final height (m) that the verdict used. Everything on the device: no eager operation, so nothing to compile."""
+    own = jnp.mean(out.heights[0, -spec.final_steps:])
+    reference = jnp.where(jnp.isnan(verdict.reference_final_m), own, verdict.reference_final_m)
+    criteria = Criteria(band_m=verdict.settle_band * (verdict.drop_height_m - reference),
+                        max_settling_s=jnp.float32(verdict.max_settling_s),
+                        min_final_height_m=jnp.float32(verdict.min_final_height_m))
     metrics = jax.vmap(run_metrics, in_axes=(0, None, None))(out, criteria, spec)
     traj = out.heights[traj_rows][:, spec.traj_stride - 1::spec.traj_stride]
-    return metrics, traj
+    return metrics, traj, reference
 
 
 @dataclasses.dataclass(frozen=True)
@@ -122,24 +140,61 @@ def auto_chunk_limit(device: jax.Device, n_steps: int, per_config_bytes: int | N
 def chunk_plan(total_rows: int, chunk: int, limit: int, multiple: int = 1) -> ChunkPlan:
     """Equal chunks of at most `chunk` (or `limit` when chunk = 0) rows, so the padding of the last one is small.
 
-    The size is rounded up to a multiple of `multiple` (the device count), and of 8 when automatic.
+    The size is rounded up to a multiple of `multiple` (the device count). An automatic size is also rounded up to
+    a bucket (2^k or 3·2^(k−1), at least 8; at most the limit), so that grids of similar size share one compiled
+    program; the padding costs at most a third more rows, ≈ 5 % on the paper grid.
     """
     cap = chunk or limit
     n = -(-total_rows // cap)
     size = -(-total_rows // n)
-    step = multiple * (1 if chunk else 8)  # multiples of 8: friendlier shapes, few distinct compiles
-    size = -(-size // step) * step
+    if not chunk:
+        size = min(_bucket(size), max(size, limit // 8 * 8))
+    size = -(-size // multiple) * multiple
     return ChunkPlan(total_rows=total_rows, chunk_size=size)
 
 
-def plan_for(config: SweepConfig, devices: list[jax.Device], n_rows: int | None = None) -> ChunkPlan:
-    """The chunk plan over the λ = 1 reference row plus `n_rows` configurations (default: the whole grid).
+def _bucket(n: int) -> int:
+    """The smallest 2^k or 3·2^(k−1) that is ≥ n (and ≥ 8)."""
+    p = 1 << max(3, (n - 1).bit_length())
+    return 3 * p // 4 if 3 * p // 4 >= max(n, 8) and p >= 8 else p
+
+
+@dataclasses.dataclass(frozen=True)
+class SweepPlan:
+    """What a sweep simulates: chunks over extended rows (row 0 = the λ = 1 reference, row r ≥ 1 = run r − 1 of
+    identical configurations, see grid.run_starts) of the flat range [lo, hi)."""
+
+    chunks: ChunkPlan
+    run_starts: np.ndarray  # (n_runs,) flat index of each run's first configuration
+    hi: int
+
+    @property
+    def n_runs(self) -> int:
+        return int(self.run_starts.shape[0])
+
+    def flat_range(self, i: int) -> tuple[int, int]:
+        """Flat configurations [start, stop) that chunk i covers."""
+        start, stop = self.chunks.rows(i)
+        edge = lambda run: int(self.run_starts[run]) if run < self.n_runs else self.hi
+        return edge(max(start - 1, 0)), edge(stop - 1)
+
+    def run_of(self, flat: np.ndarray) -> np.ndarray:
+        """Run index of flat configurations."""
+        return np.searchsorted(self.run_starts, flat, side="right") - 1
+
+
+def plan_for(config: SweepConfig, devices: list[jax.Device], flat_range: tuple[int, int] | None = None, *,
+             dedupe: bool = True, grid: FlatGrid | None = None) -> SweepPlan:
+    """The sweep plan of flat range [lo, hi) (default: the whole grid): with `dedupe`, one simulation per run of
+    identical neighbouring configurations, else one per configuration.
 
     With several devices the chunk is a multiple of their number and the memory limit applies per device.
     """
-    n_rows = config.n_configs if n_rows is None else n_rows
+    lo, hi = flat_range or (0, config.n_configs)
+    starts = run_starts(grid or flat_grid(config), lo, hi) if dedupe else np.arange(lo, hi, dtype=np.int64)
     limit = auto_chunk_limit(devices[0], config.n_steps) * len(devices)
-    return chunk_plan(n_rows + 1, config.chunk, limit, multiple=len(devices))
+    return SweepPlan(chunks=chunk_plan(len(starts) + 1, config.chunk, limit, multiple=len(devices)),
+                     run_starts=starts, hi=hi)
 
 
 def pick_devices(name: str | None, n_devices: int | None = None) -> list[jax.Device]:
@@ -193,34 +248,41 @@ class SweepResult:
     backend: str = "mjx"
 
 
-def _grid_params(config: SweepConfig, grid: FlatGrid, rows: np.ndarray, lo: int = 0) -> LegParams:
-    """LegParams for extended rows: row 0 = the reference (λ = 1, no delay, every step), row r = flat index lo + r − 1."""
-    g = np.maximum(rows - 1, 0) + lo
+def _grid_params(config: SweepConfig, grid: FlatGrid, rows: np.ndarray, run_starts: np.ndarray) -> LegParams:
+    """LegParams for extended rows: row 0 = the reference (λ = 1, no delay, every step), row r = the first
+    configuration of run r − 1."""
+    g = run_starts[np.maximum(rows - 1, 0)]
     ref = rows == 0
     return leg_params(config, np.where(ref, 1.0, grid.lam[g]), np.where(ref, 0, grid.delay_steps[g]),
                       np.where(ref, 1, grid.period_steps[g]), np.where(ref, 1, grid.on_steps[g]))
 
 
-def make_backend(config: SweepConfig, grid: FlatGrid, plan: ChunkPlan, backend: str, devices: list[jax.Device]):
-    """A callable LegParams (chunk,) -> RunOutput for the chosen backend, and its static RunSpec.
+def make_backend(config: SweepConfig, grid: FlatGrid, plan: SweepPlan, backend: str, devices: list[jax.Device]):
+    """Callables `run` LegParams (chunk,) -> RunOutput and `summarize` (RunOutput, Verdict, rows) -> (metrics,
+    trajectories) for the chosen backend, and the static RunSpec.
 
-    'mjx' compiles the vmapped rollout for the chunk size here (timed as compile); with several devices the
-    configuration axis is sharded over a 1-D mesh ('batch') and the model is replicated. 'native' runs MuJoCo C.
+    'mjx' compiles both for the chunk size here (timed as compile); with several devices the configuration axis
+    is sharded over a 1-D mesh ('batch') and the model is replicated. 'native' runs MuJoCo C.
     """
     if backend == "native":
         from .native import NativeBackend
 
         native = NativeBackend(config, grid.history_len)
-        return native, native.spec
+        return native, functools.partial(summarize_chunk, spec=native.spec), native.spec
     sim = prepare(config, grid.history_len, devices[0])
     mesh = jax.sharding.Mesh(np.array(devices), ("batch",))
     batch = jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec("batch"))
     replicated = jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec())
     model, data0 = jax.device_put((sim.model, sim.data0), replicated)
     place = lambda params: jax.device_put(params, batch)
-    proto = place(_grid_params(config, grid, np.arange(plan.chunk_size) % plan.total_rows))
+    rows = np.arange(plan.chunks.chunk_size) % plan.chunks.total_rows
+    proto = place(_grid_params(config, grid, rows, plan.run_starts))
     exe = simulate_chunk.lower(model, data0, proto, sim.spec).compile()
-    return (lambda params: exe(model, data0, place(params))), sim.spec
+    out_shape = exe.out_info
+    verdict = Verdict(*(jax.ShapeDtypeStruct((), jnp.float32) for _ in Verdict._fields))
+    rows_shape = jax.ShapeDtypeStruct((MAX_TRAJ_PER_CHUNK,), jnp.int32)
+    summarize = summarize_chunk.lower(out_shape, verdict, rows_shape, sim.spec).compile()
+    return (lambda params: exe(model, data0, place(params))), summarize, sim.spec
 
 
 def resolve_backend(name: str | None, device: jax.Device) -> str:
@@ -236,70 +298,80 @@ def resolve_backend(name: str | None, device: jax.Device) -> str:
 
 def iter_chunks(config: SweepConfig, *, devices: list[jax.Device], traj_flat: np.ndarray,
                 skip: set[int] = frozenset(), reference_final_m: float | None = None, timings: dict | None = None,
-                backend: str = "mjx", flat_range: tuple[int, int] | None = None) -> Iterator[ChunkResult]:
+                backend: str = "mjx", flat_range: tuple[int, int] | None = None,
+                dedupe: bool = True) -> Iterator[ChunkResult]:
     """Simulate grid configurations [lo, hi) (default: all) chunk by chunk, skipping chunk indices in `skip`.
 
     The reference is chunk 0's row 0; when chunk 0 is skipped (resume), `reference_final_m` must be given.
-    Chunk 0 also yields the reference as grid index −1. Yielded start/stop are grid flat indices.
+    Chunk 0 also yields the reference as grid index −1. Yielded start/stop are grid flat indices. The next chunk
+    is dispatched before the previous one is summarised and handed over, so the device never waits for the host.
     """
     timings = timings if timings is not None else {}
     grid = flat_grid(config)
     lo, hi = flat_range or (0, grid.size)
-    plan = plan_for(config, devices, hi - lo)
+    plan = plan_for(config, devices, (lo, hi), dedupe=dedupe, grid=grid)
+    traj_flat = np.asarray(traj_flat, np.int64)
+    traj_flat = traj_flat[(traj_flat >= lo) & (traj_flat < hi)]
+    reference = np.float32(np.nan if reference_final_m is None else reference_final_m)
     with jax.default_device(devices[0]):
-        traj_flat = np.asarray(traj_flat, np.int64)
-        traj_flat = traj_flat[(traj_flat >= lo) & (traj_flat < hi)]
-        traj_rows_ext = np.concatenate([[0], traj_flat - lo + 1])
         t0 = time.perf_counter()
-        run, spec = make_backend(config, grid, plan, backend, devices)
+        run, summarize, spec = make_backend(config, grid, plan, backend, devices)
         timings["compile_s"] = timings.get("compile_s", 0.0) + time.perf_counter() - t0
-        criteria = None
-        if reference_final_m is not None:
-            criteria = _criteria(config, reference_final_m)
-        for i in range(plan.n_chunks):
-            if i in skip:
-                continue
-            start, stop = plan.rows(i)
-            rows = np.arange(start, start + plan.chunk_size)
-            rows = np.where(rows < stop, rows, stop - 1)  # pad the last chunk by repeating its last row
-            t1 = time.perf_counter()
-            out = run(_grid_params(config, grid, rows, lo))
-            if criteria is None:
-                if i != 0:
-                    raise ValueError("the reference run (chunk 0) must be done first, or its final height given")
-                reference_final_m = float(jnp.mean(out.heights[0, -spec.final_steps:]))
-                criteria = _criteria(config, reference_final_m)
-            local = np.flatnonzero((traj_rows_ext >= start) & (traj_rows_ext < stop))
-            if local.size > MAX_TRAJ_PER_CHUNK:
+
+        def finish(i: int, out: RunOutput) -> Iterator[ChunkResult]:
+            nonlocal reference
+            start, stop = plan.chunks.rows(i)
+            f_start, f_stop = plan.flat_range(i)
+            kept = traj_flat[(traj_flat >= f_start) & (traj_flat < f_stop)]
+            rows = np.concatenate([[0] if start == 0 else [], plan.run_of(kept) + 1]).astype(np.int32) - start
+            if rows.size > MAX_TRAJ_PER_CHUNK:
                 raise ValueError(f"trajectories: at most {MAX_TRAJ_PER_CHUNK} kept trajectories per chunk")
             sel = np.zeros(MAX_TRAJ_PER_CHUNK, np.int32)
-            sel[:local.size] = traj_rows_ext[local] - start
-            metrics, traj = summarize_chunk(out, criteria, jnp.asarray(sel), spec)
+            sel[:rows.size] = rows
+            verdict = Verdict(*(np.float32(x) for x in (config.settle_band, config.drop_height_m,
+                                                         config.max_settling_s, config.min_final_height_m)), reference)
+            metrics, traj, reference = summarize(out, verdict, sel)
+            reference = np.float32(reference)
             metrics = {k: np.asarray(v)[: stop - start] for k, v in metrics.items()}
-            traj = np.asarray(traj)
-            timings["last_chunk_s"] = time.perf_counter() - t1
-            timings["run_s"] = timings.get("run_s", 0.0) + timings["last_chunk_s"]
-            keep = {int(traj_rows_ext[j]) - 1 + lo if j else -1: traj[n] for n, j in enumerate(local)}
+            traj = np.asarray(traj)[:rows.size]
             if start == 0:  # peel off the reference row
-                ref_metrics = {k: v[:1] for k, v in metrics.items()}
-                yield ChunkResult(index=-1, start=-1, stop=0, metrics=ref_metrics, trajectories={-1: keep.pop(-1)})
-                metrics = {k: v[1:] for k, v in metrics.items()}
-            yield ChunkResult(index=i, start=lo + max(start - 1, 0), stop=lo + stop - 1, metrics=metrics,
-                              trajectories=keep)
+                yield ChunkResult(index=-1, start=-1, stop=0, metrics={k: v[:1] for k, v in metrics.items()},
+                                  trajectories={-1: traj[0]})
+                metrics, traj = {k: v[1:] for k, v in metrics.items()}, traj[1:]
+            runs = plan.run_of(np.arange(f_start, f_stop)) - max(start - 1, 0)  # expand runs to configurations
+            yield ChunkResult(index=i, start=f_start, stop=f_stop, metrics={k: v[runs] for k, v in metrics.items()},
+                              trajectories={int(f): traj[n] for n, f in enumerate(kept)})
 
-
-def _criteria(config: SweepConfig, reference_final_m: float) -> Criteria:
-    band = config.settle_band * (config.drop_height_m - reference_final_m)
-    return Criteria(band_m=jnp.float32(band), max_settling_s=jnp.float32(config.max_settling_s),
-                    min_final_height_m=jnp.float32(config.min_final_height_m))
+        t1 = time.perf_counter()
+        pending = None
+        for i in range(plan.chunks.n_chunks):
+            if i in skip:
+                continue
+            if i != 0 and np.isnan(reference) and pending is None:
+                raise ValueError("the reference run (chunk 0) must be done first, or its final height given")
+            start, stop = plan.chunks.rows(i)
+            rows = np.arange(start, start + plan.chunks.chunk_size if backend == "mjx" else stop)
+            rows = np.where(rows < stop, rows, stop - 1)  # MJX: pad the last chunk by repeating its last row
+            out = run(_grid_params(config, grid, rows, plan.run_starts))  # asynchronous on an accelerator
+            if pending is not None:
+                yield from finish(*pending)
+            pending = (i, out)
+        if pending is not None:
+            yield from finish(*pending)
+        timings["run_s"] = timings.get("run_s", 0.0) + time.perf_counter() - t1
+        timings["n_simulated"] = timings.get("n_simulated", 0) + sum(
+            min(plan.chunks.rows(i)[1], plan.chunks.total_rows) - plan.chunks.rows(i)[0]
+            for i in range(plan.chunks.n_chunks) if i not in skip)
 
 
 def run_sweep(config: SweepConfig, *, device: str | None = None, backend: str = "mjx", progress: bool = True,
-              trajectories: np.ndarray | None = None, n_devices: int | None = None) -> SweepResult:
+              trajectories: np.ndarray | None = None, n_devices: int | None = None,
+              dedupe: bool = True) -> SweepResult:
     """Run the whole grid in memory and return flat metrics (the CLI streams chunks to HDF5 instead).
 
     backend: 'mjx' (default here, any device), 'native' (MuJoCo C, CPU) or 'auto'. n_devices: how many devices
-    of the platform to shard over (default: all visible).
+    of the platform to shard over (default: all visible). dedupe: simulate each run of identical neighbouring
+    configurations once (grid.run_starts); False simulates every configuration.
     """
     from tqdm import tqdm
 
@@ -312,7 +384,8 @@ def run_sweep(config: SweepConfig, *, device: str | None = None, backend: str = 
     ref_traj = np.zeros(0)
     kept: dict[int, np.ndarray] = {}
     with tqdm(total=config.n_configs, unit="cfg", disable=not progress, desc="sweep") as bar:
-        for chunk in iter_chunks(config, devices=devs, traj_flat=traj_flat, timings=timings, backend=backend):
+        for chunk in iter_chunks(config, devices=devs, traj_flat=traj_flat, timings=timings, backend=backend,
+                                 dedupe=dedupe):
             if chunk.index == -1:
                 reference = {k: v[0].item() for k, v in chunk.metrics.items()}
                 ref_traj = chunk.trajectories[-1]
@@ -323,7 +396,8 @@ def run_sweep(config: SweepConfig, *, device: str | None = None, backend: str = 
             bar.update(chunk.stop - chunk.start)
     return SweepResult(config=config, metrics=flat, reference=reference, reference_trajectory=ref_traj,
                        trajectories=kept, traj_dt_s=config.timestep_s * TRAJ_STRIDE, device=describe_devices(devs),
-                       timings=timings, chunk_size=plan_for(config, devs).chunk_size, backend=backend)
+                       timings=timings, chunk_size=plan_for(config, devs, dedupe=dedupe).chunks.chunk_size,
+                       backend=backend)
 
 
 # Measured configuration-steps per second (BENCHMARKS.md: 2-core CPU, one H100 at large batch), for --dry-run only.
@@ -331,12 +405,13 @@ ESTIMATED_THROUGHPUT = {("cpu", "native"): 2.8e5, ("cpu", "mjx"): 1.1e5, ("gpu",
 
 
 def dry_run_report(config: SweepConfig, *, device: str | None = None, backend: str = "auto",
-                   n_devices: int | None = None, shard: tuple[int, int] | None = None) -> str:
+                   n_devices: int | None = None, shard: tuple[int, int] | None = None, dedupe: bool = True) -> str:
     """What a sweep would do on this machine: grid, chunk plan, memory per chunk, estimated run time."""
     devs = pick_devices(device, n_devices)
     backend = resolve_backend(backend, devs[0])
     lo, hi = shard_range(config.n_configs, shard)
-    plan = plan_for(config, devs, hi - lo)
+    sweep = plan_for(config, devs, (lo, hi), dedupe=dedupe)
+    plan = sweep.chunks
     rate = ESTIMATED_THROUGHPUT.get((devs[0].platform, backend), ESTIMATED_THROUGHPUT[("cpu", "mjx")]) * len(devs)
     steps = plan.n_chunks * plan.chunk_size * config.n_steps
     mem = plan.chunk_size * bytes_per_config(config.n_steps) / len(devs)
@@ -345,8 +420,10 @@ def dry_run_report(config: SweepConfig, *, device: str | None = None, backend: s
         + (f"; shard {shard[0]}/{shard[1]} = [{lo}, {hi})" if shard else ""),
         f"horizon     {config.duration_s:g} s at {config.timestep_s * 1e3:g} ms = {config.n_steps} steps",
         f"device      {describe_devices(devs)}, backend {backend}",
-        f"chunks      {plan.n_chunks} x {plan.chunk_size} configurations (row 0 of chunk 0 is the λ = 1 reference; "
-        f"{plan.n_chunks * plan.chunk_size - (hi - lo) - 1} padding rows)",
+        f"simulations {sweep.n_runs} distinct of {hi - lo} configurations"
+        + (f" ({hi - lo - sweep.n_runs} copy an identical neighbour)" if dedupe else " (--no-dedupe)"),
+        f"chunks      {plan.n_chunks} x {plan.chunk_size} simulations (row 0 of chunk 0 is the λ = 1 reference; "
+        f"{plan.n_chunks * plan.chunk_size - sweep.n_runs - 1} padding rows)",
         f"memory      ≈ {mem / 2**20:.0f} MiB per device per chunk ({bytes_per_config(config.n_steps)} B per configuration)",
         f"estimate    ≈ {steps / rate:.1f} s of simulation at {rate:.3g} configuration-steps/s"
         + (" (+ compile ≈ 10 s)" if backend == "mjx" else ""),
@@ -378,7 +455,7 @@ def describe_device(device: jax.Device) -> str:
 def sweep_to_file(config: SweepConfig, out: str | os.PathLike, *, device: str | None = None, backend: str = "auto",
                   resume: bool = False, force: bool = False, progress: bool = True,
                   trajectories: np.ndarray | None = None, n_devices: int | None = None,
-                  shard: tuple[int, int] | None = None) -> dict:
+                  shard: tuple[int, int] | None = None, dedupe: bool = True) -> dict:
     """Run the grid (or shard i of N of it), streaming each chunk into `<out>.partial`; rename it to `out` when done.
 
     With `resume`, chunks already marked done in the partial file are skipped. A shard's file holds only its
@@ -398,15 +475,16 @@ def sweep_to_file(config: SweepConfig, out: str | os.PathLike, *, device: str | 
     traj_flat = default_trajectory_rows(config) if trajectories is None else np.asarray(trajectories, np.int64)
     writer = PartialWriter(out, config, resume=resume, shard=shard)
     timings: dict[str, float] = {}
-    plan = plan_for(config, devs, hi - lo)
+    sweep = plan_for(config, devs, (lo, hi), dedupe=dedupe)
+    plan = sweep.chunks
     try:
         done = writer.done
         ref = writer.reference
         skip = set()
         if ref is not None:
             for i in range(plan.n_chunks):
-                start, stop = plan.rows(i)
-                if done[lo + max(start - 1, 0):lo + stop - 1].all():
+                start, stop = sweep.flat_range(i)
+                if done[start:stop].all():
                     skip.add(i)
         todo = int((~done[lo:hi]).sum())
         started = time.perf_counter()
@@ -414,7 +492,7 @@ def sweep_to_file(config: SweepConfig, out: str | os.PathLike, *, device: str | 
                   desc=f"sweep [{describe_devices(devs)}, {backend}]", dynamic_ncols=True) as bar:
             chunks = iter_chunks(config, devices=devs, traj_flat=traj_flat, skip=skip, timings=timings,
                                  reference_final_m=None if ref is None else ref["metrics"]["final_height_m"],
-                                 backend=backend, flat_range=(lo, hi))
+                                 backend=backend, flat_range=(lo, hi), dedupe=dedupe)
             for chunk in chunks:
                 if chunk.index == -1:
                     writer.write_reference(chunk.metrics, chunk.trajectories[-1])

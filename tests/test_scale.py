@@ -24,7 +24,8 @@ def test_native_backend_agrees_with_mjx(small_config, small_sweep):
     assert dh.max() < 1e-4, f"final height differs by {dh.max() * 1e3:.3f} mm"
     a, b = native.metrics["settling_time_s"], small_sweep.metrics["settling_time_s"]
     np.testing.assert_array_equal(np.isinf(a), np.isinf(b))
-    ds = np.abs(a - b)[np.isfinite(a)]
+    finite = np.isfinite(a)
+    ds = np.abs(a[finite] - b[finite])
     # the settling time jumps where a peak grazes the band edge: float32 vs float64 may land a few steps apart
     assert np.mean(ds <= 1.5e-3) >= 0.9 and ds.max() <= 0.01, ds
     np.testing.assert_allclose(native.metrics["peak_grf_n"], small_sweep.metrics["peak_grf_n"], rtol=0.02)

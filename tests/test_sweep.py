@@ -62,8 +62,9 @@ def test_same_size_grid_does_not_recompile(small_config, monkeypatch):
     run_sweep(first, progress=False)
     assert traces, "the counter must see the first trace"
     n = len(traces)
-    other = make_config({**first.to_dict(), "lam": [0.1, 0.6, 0.9], "delay_ms": [5.0, 15.0, 35.0],
-                         "freq_hz": [100.0, 250.0]})
+    # other values, as many distinct simulations (19: both grids have λ = 1 and a 1 kHz rate, see grid.run_starts)
+    other = make_config({**first.to_dict(), "lam": [0.1, 0.6, 1.0], "delay_ms": [5.0, 15.0, 35.0],
+                         "freq_hz": [100.0, 1000.0]})
     res = run_sweep(other, progress=False)
     assert len(traces) == n, "a second grid of the same size was traced (and compiled) again"
     assert res.metrics["viable"].shape == (36,)
@@ -88,3 +89,27 @@ def test_same_inputs_same_outputs(small_sweep, small_config):
     again = run_sweep(small_config, progress=False)
     for k, v in small_sweep.metrics.items():
         np.testing.assert_array_equal(v, again.metrics[k], err_msg=k)
+
+
+def test_identical_neighbours_form_runs():
+    from mjxsweep.grid import flat_grid, run_starts
+
+    assert len(run_starts(flat_grid(make_config({})))) == 3901  # paper grid: 4725 configurations
+    # one (λ, delay) block: 1 kHz has one window whatever the duty; 250 Hz windows 1, 2, 4 steps; 0.3 and 0.25 round alike
+    cfg = make_config({"lam": [0.5, 1.0], "delay_ms": [0.0, 10.0], "freq_hz": [250.0, 1000.0],
+                       "duty": [0.25, 0.3, 0.5, 1.0]})
+    starts = run_starts(flat_grid(cfg))
+    assert list(starts[:6]) == [0, 2, 3, 4, 8, 10]
+    assert starts[-1] == 16 and len(starts) == 2 * 4 + 1  # λ = 1: the motor is off, one run for its 16
+    assert list(run_starts(flat_grid(cfg), 3, 6)) == [3, 4]  # a shard starts a run at its first configuration
+
+
+def test_dedupe_gives_the_same_metrics_as_simulating_everything(small_config, small_sweep):
+    full = run_sweep(small_config, progress=False, dedupe=False)
+    assert full.timings["n_simulated"] == small_config.n_configs + 1
+    assert small_sweep.timings["n_simulated"] == 20  # 19 distinct + the reference
+    for k, v in full.metrics.items():
+        np.testing.assert_allclose(small_sweep.metrics[k], v, rtol=1e-6, atol=1e-7, err_msg=k)
+    assert set(full.trajectories) == set(small_sweep.trajectories)
+    for f, traj in full.trajectories.items():
+        np.testing.assert_allclose(small_sweep.trajectories[f], traj, atol=1e-7)

@@ -1,0 +1,117 @@
+"""Trace-time substitutions that make MJX's step cheap for tiny models; the physics is unchanged.
+
+`fast_step()` wraps the tracing of one `mjx.step` (the substitutions are baked into the traced program, and the
+library functions are restored on exit):
+
+- Cholesky. MJX factors the mass matrix and the Newton Hessian with `jax.scipy.linalg.cho_factor` / `cho_solve`.
+  On a GPU these become batched cuSOLVER `potrf` and cuBLAS `trsm` calls, which for the leg's 3×3 matrices cost
+  more than the rest of the step (≈ 110 µs per factorisation at batch 65 536 on an H100, measured with
+  `benchmarks/gpu_knobs.py --profile`). Here matrices up to `MAX_UNROLLED` rows are factored by the same algorithm
+  written out entry by entry, which XLA fuses; larger ones keep the library call. Float32 either way; only the
+  rounding order differs (tests/test_physics.py checks MJX against MuJoCo C with it).
+- Solver loops (optional). MJX runs the constraint solver in a `lax.while_loop`, whose condition the GPU copies
+  to the host after every iteration, and each line search in a `lax.scan` of `opt.ls_iterations` masked steps.
+  With `solver_iterations` set, the first becomes a fixed sequence of that many masked iterations (MJX's condition
+  stops at `opt.iterations` anyway) and the second is unrolled: the same results, one straight-line program
+  that XLA fuses into fewer kernels, and no host round trip.
+"""
+
+from __future__ import annotations
+
+import contextlib
+from collections.abc import Callable, Iterator
+
+import jax
+import jax.numpy as jnp
+
+MAX_UNROLLED = 16  # rows; the unrolled code grows as n³/6 multiply-adds
+SOLVER_MODULE = "mujoco.mjx._src.solver"  # the only loops the substitution touches are those of MJX's solver
+
+
+def cholesky_upper(a: jax.Array) -> jax.Array:
+    """Upper factor U of a symmetric positive-definite (n, n) matrix, a = Uᵀ U (zeros below the diagonal).
+
+    A matrix that is not positive definite gives NaN, like the library routine."""
+    n = a.shape[-1]
+    u: dict[tuple[int, int], jax.Array] = {}
+    for j in range(n):
+        diag = jnp.sqrt(a[j, j] - sum((u[k, j] * u[k, j] for k in range(j)), jnp.zeros((), a.dtype)))
+        u[j, j] = diag
+        for i in range(j + 1, n):
+            u[j, i] = (a[j, i] - sum((u[k, j] * u[k, i] for k in range(j)), jnp.zeros((), a.dtype))) / diag
+    zero = jnp.zeros((), a.dtype)
+    return jnp.stack([jnp.stack([u.get((r, c), zero) for c in range(n)]) for r in range(n)])
+
+
+def cho_solve_upper(u: jax.Array, b: jax.Array) -> jax.Array:
+    """x with (Uᵀ U) x = b, for the upper factor U (n, n) and b of shape (n,) or (n, k)."""
+    n = u.shape[-1]
+    y: list[jax.Array] = []
+    for i in range(n):  # Uᵀ y = b
+        y.append((b[i] - sum((u[k, i] * y[k] for k in range(i)), jnp.zeros_like(b[i]))) / u[i, i])
+    x: list[jax.Array] = [jnp.zeros_like(b[0])] * n
+    for i in reversed(range(n)):  # U x = y
+        x[i] = (y[i] - sum((u[i, k] * x[k] for k in range(i + 1, n)), jnp.zeros_like(b[i]))) / u[i, i]
+    return jnp.stack(x)
+
+
+def _small(a: jax.Array) -> bool:
+    return a.ndim == 2 and a.shape[0] == a.shape[1] and a.shape[0] <= MAX_UNROLLED
+
+
+def masked_while_loop(max_iter: int) -> Callable:
+    """A `lax.while_loop` replacement for loops known to stop within `max_iter` iterations: the body runs
+    `max_iter` times in straight-line code, each update kept only where the condition still holds."""
+
+    def while_loop(cond_fun, body_fun, init_val):
+        val = init_val
+        for _ in range(max_iter):
+            go = cond_fun(val)
+            val = jax.tree_util.tree_map(lambda new, old: jnp.where(go, new, old), body_fun(val), val)
+        return val
+
+    return while_loop
+
+
+@contextlib.contextmanager
+def fast_step(unrolled_cholesky: bool = True, solver_iterations: int | None = None,
+              unroll_line_search: bool = True) -> Iterator[None]:
+    """While active, MJX's Cholesky calls on small 2-D matrices use the unrolled code, and (with
+    `solver_iterations`, the model's `opt.iterations`) its solver loop is a fixed sequence of masked iterations
+    and its line search is unrolled."""
+    linalg, lax = jax.scipy.linalg, jax.lax
+    library_factor, library_solve = linalg.cho_factor, linalg.cho_solve
+    library_while, library_scan = lax.while_loop, lax.scan
+    masked = masked_while_loop(solver_iterations) if solver_iterations else None
+
+    def cho_factor(a, lower=False, overwrite_a=False, check_finite=True):
+        a = jnp.asarray(a)
+        if lower or not _small(a):
+            return library_factor(a, lower=lower, overwrite_a=overwrite_a, check_finite=check_finite)
+        return cholesky_upper(a), False
+
+    def cho_solve(c_and_lower, b, overwrite_b=False, check_finite=True):
+        c, lower = c_and_lower
+        c, b = jnp.asarray(c), jnp.asarray(b)
+        if lower or not _small(c) or b.ndim not in (1, 2) or b.shape[0] != c.shape[0]:
+            return library_solve(c_and_lower, b, overwrite_b=overwrite_b, check_finite=check_finite)
+        return cho_solve_upper(c, b)
+
+    def while_loop(cond_fun, body_fun, init_val):
+        if masked is not None and getattr(body_fun, "__module__", "") == SOLVER_MODULE:
+            return masked(cond_fun, body_fun, init_val)
+        return library_while(cond_fun, body_fun, init_val)
+
+    def scan(f, init, xs=None, length=None, **kwargs):
+        if masked is not None and unroll_line_search and getattr(f, "__module__", "") == SOLVER_MODULE:
+            kwargs["unroll"] = True
+        return library_scan(f, init, xs, length, **kwargs)
+
+    if unrolled_cholesky:
+        linalg.cho_factor, linalg.cho_solve = cho_factor, cho_solve
+    lax.while_loop, lax.scan = while_loop, scan
+    try:
+        yield
+    finally:
+        linalg.cho_factor, linalg.cho_solve = library_factor, library_solve
+        lax.while_loop, lax.scan = library_while, library_scan
