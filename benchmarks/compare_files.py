@@ -28,8 +28,9 @@ def compare(a_path: str, b_path: str, settle_margin: float = 0.02, height_margin
 
     near_any = near(a) | near(b)
     dh = np.abs(a["metrics"]["final_height_m"] - b["metrics"]["final_height_m"])
-    ds = np.abs(a["metrics"]["settling_time_s"] - b["metrics"]["settling_time_s"])
-    finite = np.isfinite(ds)
+    sa, sb = a["metrics"]["settling_time_s"], b["metrics"]["settling_time_s"]
+    finite = np.isfinite(sa) & np.isfinite(sb)  # never settled (inf) on either side: no difference to take
+    ds = np.where(finite, np.abs(np.where(finite, sa, 0) - np.where(finite, sb, 0)), np.nan)
     return {
         "cells": int(va.size), "verdicts_differ": int(diff.sum()), "differ_near_threshold": int((diff & near_any).sum()),
         "differ_far_from_threshold": int((diff & ~near_any).sum()),

@@ -64,6 +64,24 @@ def bench_native(config: SweepConfig, n_configs: int = 8) -> dict:
             "run_s": run_s / n_configs, "config_steps_per_s": n_configs * config.n_steps / run_s, "bytes_per_config": None}
 
 
+def bench_pybullet(config: SweepConfig, n_configs: int = 4) -> dict:
+    """PyBullet (the paper's engine) with the same plain-Python controller, one core: the configurations of
+    `bench_native`. Needs the optional `bench` extra."""
+    from .pybullet_leg import PyBulletLeg
+
+    leg = PyBulletLeg(config.timestep_s)
+    t0 = time.perf_counter()
+    for i in range(n_configs):
+        leg.drop(lam=i / max(n_configs - 1, 1), k_total=config.k_total, q_ref=math.radians(config.knee_rest_deg),
+                 delay=20, period=4, on=2, torque_limit=config.torque_limit_nm, drop_height_m=config.drop_height_m,
+                 n_steps=config.n_steps)
+    run_s = time.perf_counter() - t0
+    leg.close()
+    return {"backend": "pybullet+python", "batch": 1, "n_steps": config.n_steps, "compile_s": 0.0,
+            "run_s": run_s / n_configs, "config_steps_per_s": n_configs * config.n_steps / run_s,
+            "bytes_per_config": None}
+
+
 def bench_native_batched(batch: int, config: SweepConfig) -> dict:
     """The 'native' sweep backend: MuJoCo C over the batch with threaded mujoco.rollout, one run."""
     from .native import NativeBackend
@@ -78,10 +96,15 @@ def bench_native_batched(batch: int, config: SweepConfig) -> dict:
 
 
 def run_bench(batches: list[int], duration_s: float = 2.0, device: str | None = None, repeats: int = 2,
-              native_configs: int = 8, native_batches: list[int] = ()) -> dict:
+              native_configs: int = 8, native_batches: list[int] = (), pybullet_configs: int = 4) -> dict:
+    """All rows in one run: the serial baselines (MuJoCo C; PyBullet when installed), then the sweep backends."""
+    from .pybullet_leg import available
+
     config = make_config({"duration_s": duration_s})
     dev = pick_device(device)
     rows = [bench_native(config, native_configs)] if native_configs else []
+    if pybullet_configs and available():
+        rows.append(bench_pybullet(config, pybullet_configs))
     rows += [bench_native_batched(b, config) for b in native_batches]
     rows += [bench_mjx(b, config, dev, repeats) for b in batches]
     return {"device": describe_device(dev), "jax": jax.__version__, "duration_s": duration_s, "rows": rows}

@@ -253,7 +253,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
     batches = [int(b) for b in parse_spec("batch", args.batch)]
     native_batches = [int(b) for b in parse_spec("native_batch", args.native_batch)] if args.native_batch else []
     result = run_bench(batches, duration_s=args.duration, device=args.device, repeats=args.repeats,
-                       native_configs=args.native, native_batches=native_batches)
+                       native_configs=args.native, native_batches=native_batches, pybullet_configs=args.pybullet)
     print(format_table(result))
     if args.json:
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)
@@ -339,6 +339,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--native", type=int, default=8, help="configurations for the serial MuJoCo C + Python baseline "
                    "(0: skip)")
     p.add_argument("--native-batch", default="", help="batch sizes for the threaded MuJoCo C sweep backend (CPU)")
+    p.add_argument("--pybullet", type=int, default=4, help="configurations for the serial PyBullet + Python baseline "
+                   "(0: skip; skipped when pybullet is not installed: pip install -e '.[bench]')")
     p.add_argument("--device", choices=("cpu", "gpu"), help="JAX device (default: the GPU when JAX sees one)")
     p.add_argument("--json", metavar="PATH", help="also write the results as JSON")
     p.set_defaults(func=cmd_bench)

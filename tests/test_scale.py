@@ -82,3 +82,22 @@ def test_sharded_over_two_fake_cpu_devices_is_identical():
     proc = subprocess.run([sys.executable, "-c", SHARDED.format(tiny=TINY)], capture_output=True, text=True, env=env,
                           timeout=600)
     assert proc.returncode == 0 and "sharded ok" in proc.stdout, proc.stderr[-3000:]
+
+
+def test_pybullet_baseline_is_the_same_landing():
+    """The PyBullet baseline (optional bench extra) lands the λ = 1 leg where MuJoCo C does, give or take contact."""
+    pytest.importorskip("pybullet")
+    import math
+
+    from mjxsweep.model import load_model
+    from mjxsweep.native import native_rollout
+    from mjxsweep.pybullet_leg import PyBulletLeg
+
+    cfg = make_config({"duration_s": 1.0})
+    kw = dict(lam=1.0, k_total=cfg.k_total, q_ref=math.radians(cfg.knee_rest_deg), delay=0, period=1, on=1,
+              torque_limit=cfg.torque_limit_nm, drop_height_m=cfg.drop_height_m, n_steps=cfg.n_steps)
+    leg = PyBulletLeg()
+    pb = leg.drop(**kw)
+    leg.close()
+    mj = native_rollout(load_model(), **kw)["heights"]
+    assert abs(pb[-1] - mj[-1]) < 5e-3 and pb.min() > 0.28
