@@ -25,6 +25,7 @@ from .controller import ControlParams
 from .grid import FlatGrid, flat_grid, run_starts
 from .metrics import Criteria
 from .model import LegLayout, initial_qpos, leg_layout, load_model
+from .program_cache import cache_dir as program_cache_dir, compiled_program, model_bytes
 from .rollout import LegParams, RunOutput, RunSpec, rollout, run_metrics
 
 BACKENDS = ("mjx", "native")
@@ -277,11 +278,19 @@ def make_backend(config: SweepConfig, grid: FlatGrid, plan: SweepPlan, backend: 
     place = lambda params: jax.device_put(params, batch)
     rows = np.arange(plan.chunks.chunk_size) % plan.chunks.total_rows
     proto = place(_grid_params(config, grid, rows, plan.run_starts))
-    exe = simulate_chunk.lower(model, data0, proto, sim.spec).compile()
-    out_shape = exe.out_info
     verdict = Verdict(*(jax.ShapeDtypeStruct((), jnp.float32) for _ in Verdict._fields))
     rows_shape = jax.ShapeDtypeStruct((MAX_TRAJ_PER_CHUNK,), jnp.int32)
-    summarize = summarize_chunk.lower(out_shape, verdict, rows_shape, sim.spec).compile()
+    directory = program_cache_dir()
+    if directory is not None and len(devices) == 1:  # exported programs on disk (program_cache): reruns skip tracing
+        leaves, treedef = jax.tree_util.tree_flatten((model, data0))
+        simulate = lambda leaves, p: simulate_chunk(*jax.tree_util.tree_unflatten(treedef, leaves), p, sim.spec)
+        where = dict(key_parts=(model_bytes(sim.mj_model), sim.spec, treedef), device=devices[0], directory=directory)
+        exe = compiled_program(simulate, (leaves, proto), name="leg-rollout", **where)
+        summarize = compiled_program(functools.partial(summarize_chunk, spec=sim.spec),
+                                     (exe.out_info, verdict, rows_shape), name="leg-summary", **where)
+        return (lambda params: exe(leaves, place(params))), summarize, sim.spec
+    exe = simulate_chunk.lower(model, data0, proto, sim.spec).compile()
+    summarize = summarize_chunk.lower(exe.out_info, verdict, rows_shape, sim.spec).compile()
     return (lambda params: exe(model, data0, place(params))), summarize, sim.spec
 
 

@@ -113,3 +113,29 @@ def test_dedupe_gives_the_same_metrics_as_simulating_everything(small_config, sm
     assert set(full.trajectories) == set(small_sweep.trajectories)
     for f, traj in full.trajectories.items():
         np.testing.assert_allclose(small_sweep.trajectories[f], traj, atol=1e-7)
+
+
+def test_program_cache_skips_tracing_on_a_rerun(small_config, tmp_path, monkeypatch):
+    import jax
+
+    import mjxsweep.sweep as sweep_module
+
+    pytest.importorskip("flatbuffers")
+    traces = []
+    real = sweep_module.rollout
+    monkeypatch.setattr(sweep_module, "rollout", lambda *a: traces.append(1) or real(*a))  # runs only when tracing
+    before = jax.config.jax_compilation_cache_dir
+    jax.config.update("jax_compilation_cache_dir", str(tmp_path))
+    try:
+        cfg = make_config({**small_config.to_dict(), "duration_s": 0.4, "final_window_s": 0.1})
+        first = run_sweep(cfg, progress=False)
+        assert len(traces) == 1 and len(list((tmp_path / "mjxsweep-programs").glob("leg-rollout-*"))) == 1
+        again = run_sweep(cfg, progress=False)
+        assert len(traces) == 1, "the exported program was not reused"
+        other = run_sweep(make_config({**cfg.to_dict(), "duration_s": 0.5}), progress=False)
+        assert len(traces) == 2  # another horizon is another program
+    finally:
+        jax.config.update("jax_compilation_cache_dir", before)
+    for k, v in first.metrics.items():
+        np.testing.assert_array_equal(again.metrics[k], v, err_msg=k)
+    assert other.metrics["viable"].shape == first.metrics["viable"].shape

@@ -1,0 +1,120 @@
+"""Traced and lowered sweep programs kept on disk (`jax.export`), so that a rerun skips tracing MJX.
+
+XLA's persistent compilation cache only skips the XLA compile: every new process still traces the rollout and
+lowers it to StableHLO (≈ 2 s on the CPU, more on a GPU). This cache stores the exported program next to XLA's
+cache, keyed on everything the program depends on: the source of this package, the compiled MuJoCo model (its
+MJB bytes), the static RunSpec, the argument shapes, the JAX / jaxlib / mujoco versions and the device kind. Any
+change gives a new key; a file that cannot be read is rebuilt. Single-device programs only.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import re
+import tempfile
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+import jax
+
+SUBDIR = "mjxsweep-programs"
+
+
+def _package_digest() -> bytes:
+    """SHA-256 over the package's Python sources and shipped models (sorted by path)."""
+    root = Path(__file__).parent
+    h = hashlib.sha256()
+    for path in sorted([*root.rglob("*.py"), *root.rglob("*.xml")]):
+        h.update(path.relative_to(root).as_posix().encode())
+        h.update(path.read_bytes())
+    return h.digest()
+
+
+def model_bytes(mj_model) -> bytes:
+    """The compiled model as MJB bytes (what the program was traced from)."""
+    import mujoco
+    import numpy as np
+
+    out = np.empty(mujoco.mj_sizeModel(mj_model), np.uint8)
+    mujoco.mj_saveModel(mj_model, None, out)
+    return out.tobytes()
+
+
+def program_key(name: str, parts: Sequence[Any], args: Sequence[Any], device: jax.Device) -> str:
+    import jaxlib
+    import mujoco
+
+    h = hashlib.sha256(_package_digest())
+    for part in (name, jax.__version__, jaxlib.__version__, mujoco.__version__, device.platform,
+                 getattr(device, "device_kind", ""), *parts, jax.tree_util.tree_structure(args)):
+        h.update(part if isinstance(part, bytes) else _stable_repr(part).encode())
+        h.update(b"\0")
+    for leaf in jax.tree_util.tree_leaves(args):
+        h.update(f"{leaf.shape}{leaf.dtype}".encode())
+    return h.hexdigest()[:32]
+
+
+def _stable_repr(obj: Any) -> str:
+    """repr without object addresses (a treedef's static parts print as '<... object at 0x...>'; their content is
+    keyed through the model's MJB bytes)."""
+    return re.sub(r" at 0x[0-9a-f]+", "", repr(obj))
+
+
+def cache_dir() -> Path | None:
+    """The program cache: a folder inside XLA's persistent cache when one is configured (the CLI does), else None."""
+    xla = jax.config.jax_compilation_cache_dir
+    return Path(xla) / SUBDIR if xla else None
+
+
+def compiled_program(fn: Callable, args: Sequence[Any], *, name: str, key_parts: Sequence[Any],
+                     device: jax.Device, directory: Path | None) -> Callable:
+    """`fn` compiled for `args` (arrays or ShapeDtypeStructs); through an exported program in `directory` when given.
+
+    Without a directory, or when export is unavailable (the `flatbuffers` package), this is `jit(fn).lower().compile()`.
+    """
+    shapes = jax.tree_util.tree_map(lambda x: jax.ShapeDtypeStruct(x.shape, x.dtype), tuple(args))
+    if directory is None:
+        return jax.jit(fn).lower(*shapes).compile()
+    try:
+        import flatbuffers  # noqa: F401  (jax.export's serialization needs it)
+    except ImportError:
+        return jax.jit(fn).lower(*shapes).compile()
+    _register_pytrees()
+    path = directory / f"{name}-{program_key(name, key_parts, shapes, device)}.jaxexport"
+    exported = None
+    if path.exists():
+        try:
+            exported = jax.export.deserialize(bytearray(path.read_bytes()))
+        except Exception:  # a truncated or foreign file: rebuild it
+            exported = None
+    if exported is None:
+        exported = jax.export.export(jax.jit(fn), platforms=[device.platform])(*shapes)
+        directory.mkdir(parents=True, exist_ok=True)
+        with tempfile.NamedTemporaryFile(dir=directory, delete=False, suffix=".tmp") as tmp:
+            tmp.write(exported.serialize())
+        os.replace(tmp.name, path)  # atomic: a concurrent reader sees the old file or the new one
+    return jax.jit(exported.call).lower(*shapes).compile()
+
+
+_REGISTERED: set[type] = set()
+
+
+def _register_pytrees() -> None:
+    """Tell jax.export how to (de)serialize this package's NamedTuple pytrees (once per process)."""
+    from .controller import ControlParams
+    from .metrics import Accumulators, Criteria
+    from .rollout import LegParams, RunOutput
+
+    types = [LegParams, ControlParams, RunOutput, Accumulators, Criteria]
+    try:
+        from .sweep import Verdict
+
+        types.append(Verdict)
+    except ImportError:
+        pass
+    for t in types:
+        if t not in _REGISTERED:
+            jax.export.register_namedtuple_serialization(t, serialized_name=f"mjxsweep.{t.__name__}")
+            _REGISTERED.add(t)
