@@ -312,8 +312,9 @@ def iter_chunks(config: SweepConfig, *, devices: list[jax.Device], traj_flat: np
     """Simulate grid configurations [lo, hi) (default: all) chunk by chunk, skipping chunk indices in `skip`.
 
     The reference is chunk 0's row 0; when chunk 0 is skipped (resume), `reference_final_m` must be given.
-    Chunk 0 also yields the reference as grid index −1. Yielded start/stop are grid flat indices. The next chunk
-    is dispatched before the previous one is summarised and handed over, so the device never waits for the host.
+    Chunk 0 also yields the reference as grid index −1. Yielded start/stop are grid flat indices. With MJX the next
+    chunk is dispatched before the previous one is summarised and handed over, so the device never waits for the
+    host (and an interrupted sweep loses at most the chunks in flight).
     """
     timings = timings if timings is not None else {}
     grid = flat_grid(config)
@@ -361,10 +362,13 @@ def iter_chunks(config: SweepConfig, *, devices: list[jax.Device], traj_flat: np
             start, stop = plan.chunks.rows(i)
             rows = np.arange(start, start + plan.chunks.chunk_size if backend == "mjx" else stop)
             rows = np.where(rows < stop, rows, stop - 1)  # MJX: pad the last chunk by repeating its last row
-            out = run(_grid_params(config, grid, rows, plan.run_starts))  # asynchronous on an accelerator
+            out = run(_grid_params(config, grid, rows, plan.run_starts))  # MJX: asynchronous dispatch
             if pending is not None:
                 yield from finish(*pending)
             pending = (i, out)
+            if backend != "mjx":  # MuJoCo C has finished already: nothing to overlap, hand the chunk over now
+                yield from finish(*pending)
+                pending = None
         if pending is not None:
             yield from finish(*pending)
         timings["run_s"] = timings.get("run_s", 0.0) + time.perf_counter() - t1
