@@ -11,8 +11,8 @@ library functions are restored on exit):
   rounding order differs (tests/test_physics.py checks MJX against MuJoCo C with it).
 - Solver loops (optional). MJX runs the constraint solver in a `lax.while_loop`, whose condition the GPU copies
   to the host after every iteration, and each line search in a `lax.scan` of `opt.ls_iterations` masked steps.
-  With `solver_iterations` set, the first becomes a fixed sequence of that many masked iterations (MJX's condition
-  stops at `opt.iterations` anyway) and the second is unrolled: the same results, one straight-line program
+  With `solver_iterations` set (and at most `MAX_MASKED_ITERATIONS`), the first becomes a fixed sequence of that
+  many masked iterations (MJX's condition stops at `opt.iterations` anyway) and the second is unrolled: the same results, one straight-line program
   that XLA fuses into fewer kernels, and no host round trip.
 """
 
@@ -25,6 +25,7 @@ import jax
 import jax.numpy as jnp
 
 MAX_UNROLLED = 16  # rows; the unrolled code grows as n³/6 multiply-adds
+MAX_MASKED_ITERATIONS = 8  # a longer solver loop stays MJX's while loop (the masked form is written out in full)
 SOLVER_MODULE = "mujoco.mjx._src.solver"  # the only loops the substitution touches are those of MJX's solver
 
 
@@ -82,7 +83,9 @@ def fast_step(unrolled_cholesky: bool = True, solver_iterations: int | None = No
     linalg, lax = jax.scipy.linalg, jax.lax
     library_factor, library_solve = linalg.cho_factor, linalg.cho_solve
     library_while, library_scan = lax.while_loop, lax.scan
-    masked = masked_while_loop(solver_iterations) if solver_iterations else None
+    masked = None
+    if solver_iterations and solver_iterations <= MAX_MASKED_ITERATIONS:
+        masked = masked_while_loop(solver_iterations)
 
     def cho_factor(a, lower=False, overwrite_a=False, check_finite=True):
         a = jnp.asarray(a)

@@ -4,7 +4,8 @@ XLA's persistent compilation cache only skips the XLA compile: every new process
 lowers it to StableHLO (≈ 2 s on the CPU, more on a GPU). This cache stores the exported program next to XLA's
 cache, keyed on everything the program depends on: the source of this package, the compiled MuJoCo model (its
 MJB bytes), the static RunSpec, the argument shapes, the JAX / jaxlib / mujoco versions and the device kind. Any
-change gives a new key; a file that cannot be read is rebuilt. Single-device programs only.
+change gives a new key; a file that cannot be read is rebuilt, and any failure of the cache falls back to an
+ordinary compile with a warning. Single-device programs only.
 """
 
 from __future__ import annotations
@@ -13,6 +14,7 @@ import hashlib
 import os
 import re
 import tempfile
+import warnings
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
@@ -20,6 +22,8 @@ from typing import Any
 import jax
 
 SUBDIR = "mjxsweep-programs"
+TRACE_SETTINGS = ("jax_enable_x64", "jax_default_matmul_precision", "jax_numpy_rank_promotion",
+                  "jax_default_prng_impl", "jax_threefry_partitionable")
 
 
 def _package_digest() -> bytes:
@@ -43,12 +47,16 @@ def model_bytes(mj_model) -> bytes:
 
 
 def program_key(name: str, parts: Sequence[Any], args: Sequence[Any], device: jax.Device) -> str:
+    from importlib.metadata import version
+
     import jaxlib
     import mujoco
 
     h = hashlib.sha256(_package_digest())
-    for part in (name, jax.__version__, jaxlib.__version__, mujoco.__version__, device.platform,
-                 getattr(device, "device_kind", ""), *parts, jax.tree_util.tree_structure(args)):
+    settings = {k: getattr(jax.config, k, None) for k in TRACE_SETTINGS}  # options that shape the traced program
+    for part in (name, jax.__version__, jaxlib.__version__, mujoco.__version__, version("mujoco-mjx"),
+                 device.platform, getattr(device, "device_kind", ""), settings, *parts,
+                 jax.tree_util.tree_structure(args)):
         h.update(part if isinstance(part, bytes) else _stable_repr(part).encode())
         h.update(b"\0")
     for leaf in jax.tree_util.tree_leaves(args):
@@ -83,19 +91,31 @@ def compiled_program(fn: Callable, args: Sequence[Any], *, name: str, key_parts:
         return jax.jit(fn).lower(*shapes).compile()
     _register_pytrees()
     path = directory / f"{name}-{program_key(name, key_parts, shapes, device)}.jaxexport"
-    exported = None
-    if path.exists():
-        try:
-            exported = jax.export.deserialize(bytearray(path.read_bytes()))
-        except Exception:  # a truncated or foreign file: rebuild it
-            exported = None
-    if exported is None:
-        exported = jax.export.export(jax.jit(fn), platforms=[device.platform])(*shapes)
-        directory.mkdir(parents=True, exist_ok=True)
-        with tempfile.NamedTemporaryFile(dir=directory, delete=False, suffix=".tmp") as tmp:
-            tmp.write(exported.serialize())
-        os.replace(tmp.name, path)  # atomic: a concurrent reader sees the old file or the new one
-    return jax.jit(exported.call).lower(*shapes).compile()
+    try:
+        exported = None
+        if path.exists():
+            try:
+                exported = jax.export.deserialize(bytearray(path.read_bytes()))
+            except Exception:  # a truncated or foreign file: rebuild it
+                exported = None
+        if exported is None:
+            exported = jax.export.export(jax.jit(fn), platforms=[export_platform(device)])(*shapes)
+            directory.mkdir(parents=True, exist_ok=True)
+            with tempfile.NamedTemporaryFile(dir=directory, delete=False, suffix=".tmp") as tmp:
+                tmp.write(exported.serialize())
+            os.replace(tmp.name, path)  # atomic: a concurrent reader sees the old file or the new one
+        return jax.jit(exported.call).lower(*shapes).compile()
+    except Exception as err:  # the cache is an optimisation: never let it stop a sweep
+        warnings.warn(f"program cache: {type(err).__name__}: {err}; compiling without it", stacklevel=2)
+        return jax.jit(fn).lower(*shapes).compile()
+
+
+def export_platform(device: jax.Device) -> str:
+    """jax.export's name for a device's platform: 'cpu', 'cuda', 'rocm' or 'tpu' (a GPU reports 'gpu')."""
+    if device.platform != "gpu":
+        return device.platform
+    version = str(getattr(device.client, "platform_version", "")).lower()
+    return "rocm" if "rocm" in version or "hip" in version else "cuda"
 
 
 _REGISTERED: set[type] = set()
