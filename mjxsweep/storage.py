@@ -3,7 +3,9 @@
 Finished file layout (opens with `xarray.open_dataset(path, engine="h5netcdf")`):
   axis datasets `lam`, `delay_s`, `freq_hz`, `duty` (HDF5 dimension scales);
   one dataset per metric, shape (lam, delay, freq, duty), with `units` and `description` attributes;
-  group `reference` (λ = 1 run) and group `trajectories` (decimated hip heights of selected configurations);
+  group `reference` (λ = 1 run: its metrics as attributes, with `verdict_reference_m`, the final height the
+  verdicts were scored against, and its hip heights) and group `trajectories` (decimated hip heights of selected
+  configurations);
   root attributes: config (JSON), versions, device, timings, start/end time, git commit.
 """
 

@@ -29,6 +29,7 @@ from .program_cache import cache_dir as program_cache_dir, compiled_program, mod
 from .rollout import LegParams, RunOutput, RunSpec, rollout, run_metrics
 
 BACKENDS = ("mjx", "native")
+REFERENCE_KEY = "verdict_reference_m"  # stored with the reference: the final height (m) the verdicts were scored against
 MAX_TRAJ_PER_CHUNK = 64  # static number of trajectory rows a chunk can return
 TRAJ_STRIDE = RunSpec.traj_stride  # kept trajectories are decimated to every 10th physics step
 CPU_MAX_CHUNK = 8192
@@ -344,9 +345,9 @@ def iter_chunks(config: SweepConfig, *, devices: list[jax.Device], traj_flat: np
             reference = np.float32(reference)
             metrics = {k: np.asarray(v)[: stop - start] for k, v in metrics.items()}
             traj = np.asarray(traj)[:rows.size]
-            if start == 0:  # peel off the reference row
-                yield ChunkResult(index=-1, start=-1, stop=0, metrics={k: v[:1] for k, v in metrics.items()},
-                                  trajectories={-1: traj[0]})
+            if start == 0:  # peel off the reference row; REFERENCE_KEY: the exact value the verdicts use (resume)
+                ref_metrics = {k: v[:1] for k, v in metrics.items()} | {REFERENCE_KEY: np.array([reference])}
+                yield ChunkResult(index=-1, start=-1, stop=0, metrics=ref_metrics, trajectories={-1: traj[0]})
                 metrics, traj = {k: v[1:] for k, v in metrics.items()}, traj[1:]
             runs = plan.run_of(np.arange(f_start, f_stop)) - max(start - 1, 0)  # expand runs to configurations
             yield ChunkResult(index=i, start=f_start, stop=f_stop, metrics={k: v[runs] for k, v in metrics.items()},
@@ -504,7 +505,8 @@ def sweep_to_file(config: SweepConfig, out: str | os.PathLike, *, device: str | 
         with tqdm(total=hi - lo, initial=hi - lo - todo, unit="cfg", disable=not progress,
                   desc=f"sweep [{describe_devices(devs)}, {backend}]", dynamic_ncols=True) as bar:
             chunks = iter_chunks(config, devices=devs, traj_flat=traj_flat, skip=skip, timings=timings,
-                                 reference_final_m=None if ref is None else ref["metrics"]["final_height_m"],
+                                 reference_final_m=None if ref is None else
+                                 ref["metrics"].get(REFERENCE_KEY, ref["metrics"]["final_height_m"]),
                                  backend=backend, flat_range=(lo, hi), dedupe=dedupe)
             for chunk in chunks:
                 if chunk.index == -1:
