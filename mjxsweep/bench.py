@@ -51,35 +51,35 @@ def bench_mjx(batch: int, config: SweepConfig, device: jax.Device, repeats: int 
             "config_steps_per_s": batch * config.n_steps / run_s, "bytes_per_config": per_cfg}
 
 
+def _serial_baseline(name: str, drop, config: SweepConfig, n_configs: int) -> dict:
+    """Time `drop(**run)` (one landing, plain-Python controller, one core) over `n_configs` landings: λ from 0 to 1,
+    a 20-step delay, a 4-step period, a 2-step window."""
+    t0 = time.perf_counter()
+    for i in range(n_configs):
+        drop(lam=i / max(n_configs - 1, 1), k_total=config.k_total, q_ref=math.radians(config.knee_rest_deg),
+             delay=20, period=4, on=2, torque_limit=config.torque_limit_nm, drop_height_m=config.drop_height_m,
+             n_steps=config.n_steps)
+    run_s = time.perf_counter() - t0
+    return {"backend": name, "batch": 1, "n_steps": config.n_steps, "compile_s": 0.0, "run_s": run_s / n_configs,
+            "config_steps_per_s": n_configs * config.n_steps / run_s, "bytes_per_config": None}
+
+
 def bench_native(config: SweepConfig, n_configs: int = 8) -> dict:
     """MuJoCo C `mj_step` with the plain-Python controller, one core: the serial baseline."""
     m = load_model(timestep_s=config.timestep_s)
-    t0 = time.perf_counter()
-    for i in range(n_configs):
-        native_rollout(m, lam=i / max(n_configs - 1, 1), k_total=config.k_total, q_ref=math.radians(config.knee_rest_deg),
-                       delay=20, period=4, on=2, torque_limit=config.torque_limit_nm,
-                       drop_height_m=config.drop_height_m, n_steps=config.n_steps)
-    run_s = time.perf_counter() - t0
-    return {"backend": "mujoco-c+python", "batch": 1, "n_steps": config.n_steps, "compile_s": 0.0,
-            "run_s": run_s / n_configs, "config_steps_per_s": n_configs * config.n_steps / run_s, "bytes_per_config": None}
+    return _serial_baseline("mujoco-c+python", lambda **run: native_rollout(m, **run), config, n_configs)
 
 
 def bench_pybullet(config: SweepConfig, n_configs: int = 4) -> dict:
-    """PyBullet (the paper's engine) with the same plain-Python controller, one core: the configurations of
+    """PyBullet (the paper's engine) with the same plain-Python controller, one core, the landings of
     `bench_native`. Needs the optional `bench` extra."""
     from .pybullet_leg import PyBulletLeg
 
     leg = PyBulletLeg(config.timestep_s)
-    t0 = time.perf_counter()
-    for i in range(n_configs):
-        leg.drop(lam=i / max(n_configs - 1, 1), k_total=config.k_total, q_ref=math.radians(config.knee_rest_deg),
-                 delay=20, period=4, on=2, torque_limit=config.torque_limit_nm, drop_height_m=config.drop_height_m,
-                 n_steps=config.n_steps)
-    run_s = time.perf_counter() - t0
-    leg.close()
-    return {"backend": "pybullet+python", "batch": 1, "n_steps": config.n_steps, "compile_s": 0.0,
-            "run_s": run_s / n_configs, "config_steps_per_s": n_configs * config.n_steps / run_s,
-            "bytes_per_config": None}
+    try:
+        return _serial_baseline("pybullet+python", leg.drop, config, n_configs)
+    finally:
+        leg.close()
 
 
 def bench_native_batched(batch: int, config: SweepConfig) -> dict:

@@ -11,6 +11,7 @@ ordinary compile with a warning. Single-device programs only.
 from __future__ import annotations
 
 import hashlib
+import importlib.util
 import os
 import re
 import tempfile
@@ -83,31 +84,34 @@ def compiled_program(fn: Callable, args: Sequence[Any], *, name: str, key_parts:
     Without a directory, or when export is unavailable (the `flatbuffers` package), this is `jit(fn).lower().compile()`.
     """
     shapes = jax.tree_util.tree_map(lambda x: jax.ShapeDtypeStruct(x.shape, x.dtype), tuple(args))
-    if directory is None:
-        return jax.jit(fn).lower(*shapes).compile()
-    try:
-        import flatbuffers  # noqa: F401  (jax.export's serialization needs it)
-    except ImportError:
-        return jax.jit(fn).lower(*shapes).compile()
+    plain = lambda: jax.jit(fn).lower(*shapes).compile()
+    if directory is None or importlib.util.find_spec("flatbuffers") is None:  # jax.export serialization needs it
+        return plain()
     _register_pytrees()
     path = directory / f"{name}-{program_key(name, key_parts, shapes, device)}.jaxexport"
     try:
-        exported = None
-        if path.exists():
-            try:
-                exported = jax.export.deserialize(bytearray(path.read_bytes()))
-            except Exception:  # a truncated or foreign file: rebuild it
-                exported = None
-        if exported is None:
-            exported = jax.export.export(jax.jit(fn), platforms=[export_platform(device)])(*shapes)
-            directory.mkdir(parents=True, exist_ok=True)
-            with tempfile.NamedTemporaryFile(dir=directory, delete=False, suffix=".tmp") as tmp:
-                tmp.write(exported.serialize())
-            os.replace(tmp.name, path)  # atomic: a concurrent reader sees the old file or the new one
+        exported = _load(path) or _store(jax.export.export(jax.jit(fn), platforms=[export_platform(device)])(*shapes),
+                                         path)
         return jax.jit(exported.call).lower(*shapes).compile()
     except Exception as err:  # the cache is an optimisation: never let it stop a sweep
         warnings.warn(f"program cache: {type(err).__name__}: {err}; compiling without it", stacklevel=2)
-        return jax.jit(fn).lower(*shapes).compile()
+        return plain()
+
+
+def _load(path: Path) -> jax.export.Exported | None:
+    """The stored program, or None when there is none or it cannot be read (a truncated or foreign file)."""
+    try:
+        return jax.export.deserialize(bytearray(path.read_bytes()))
+    except Exception:
+        return None
+
+
+def _store(exported: jax.export.Exported, path: Path) -> jax.export.Exported:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with tempfile.NamedTemporaryFile(dir=path.parent, delete=False, suffix=".tmp") as tmp:
+        tmp.write(exported.serialize())
+    os.replace(tmp.name, path)  # atomic: a concurrent reader sees the old file or the new one
+    return exported
 
 
 def export_platform(device: jax.Device) -> str:
@@ -126,15 +130,9 @@ def _register_pytrees() -> None:
     from .controller import ControlParams
     from .metrics import Accumulators, Criteria
     from .rollout import LegParams, RunOutput
+    from .sweep import Verdict  # imported at call time: sweep imports this module
 
-    types = [LegParams, ControlParams, RunOutput, Accumulators, Criteria]
-    try:
-        from .sweep import Verdict
-
-        types.append(Verdict)
-    except ImportError:
-        pass
-    for t in types:
+    for t in (LegParams, ControlParams, RunOutput, Accumulators, Criteria, Verdict):
         if t not in _REGISTERED:
             jax.export.register_namedtuple_serialization(t, serialized_name=f"mjxsweep.{t.__name__}")
             _REGISTERED.add(t)

@@ -9,8 +9,6 @@ Optional: needs `pip install -e ".[bench]"` (pybullet).
 
 from __future__ import annotations
 
-import math
-
 import mujoco
 import numpy as np
 
@@ -27,7 +25,7 @@ class PyBulletLeg:
 
         m = mj_model or load_model(timestep_s=timestep_s)
         self.layout = lay = leg_layout(m)
-        self.pb, self.client, self.dt = pb, BulletClient(connection_mode=pb.DIRECT), timestep_s
+        self.pb, self.client = pb, BulletClient(connection_mode=pb.DIRECT)
         c = self.client
         c.setGravity(0, 0, -9.81)
         c.setTimeStep(timestep_s)
@@ -97,6 +95,3 @@ def available() -> bool:
         return False
     return True
 
-
-def knee_rad(deg: float) -> float:
-    return math.radians(deg)

@@ -56,6 +56,7 @@ def rollout(model: mjx.Model, data0: mjx.Data, params: LegParams, spec: RunSpec)
     """Drop the leg from `data0`; return its hip-height trajectory and accumulators (see `run_metrics`)."""
     lay = spec.layout
     q_ref = params.control.q_ref
+    iterations = model.opt.iterations if spec.masked_solver_loop else None  # static: fast_step's masked loop length
 
     def physics_step(carry, _):
         data, ctrl, acc = carry
@@ -64,7 +65,6 @@ def rollout(model: mjx.Model, data0: mjx.Data, params: LegParams, spec: RunSpec)
             ctrl, motor = controller_step(params.control, ctrl, q)
         spring = -params.k_passive * (q - q_ref)
         applied = data.qfrc_applied.at[lay.knee_dof].set(spring + motor.torque)
-        iterations = model.opt.iterations if spec.masked_solver_loop else None
         with jax.named_scope("physics"), fast_step(spec.unrolled_cholesky, iterations, spec.unroll_line_search):
             stepped = mjx.step(model, data.replace(qfrc_applied=applied))
         ok = (jnp.all(jnp.isfinite(stepped.qpos)) & jnp.all(jnp.isfinite(stepped.qvel))

@@ -309,8 +309,11 @@ def resolve_backend(name: str | None, device: jax.Device) -> str:
 def iter_chunks(config: SweepConfig, *, devices: list[jax.Device], traj_flat: np.ndarray,
                 skip: set[int] = frozenset(), reference_final_m: float | None = None, timings: dict | None = None,
                 backend: str = "mjx", flat_range: tuple[int, int] | None = None,
-                dedupe: bool = True) -> Iterator[ChunkResult]:
+                dedupe: bool = True, plan: SweepPlan | None = None) -> Iterator[ChunkResult]:
     """Simulate grid configurations [lo, hi) (default: all) chunk by chunk, skipping chunk indices in `skip`.
+
+    `plan` is the caller's `plan_for(config, devices, (lo, hi), dedupe=dedupe)` when it has one (its chunk indices
+    are what `skip` refers to); otherwise it is made here.
 
     The reference is chunk 0's row 0; when chunk 0 is skipped (resume), `reference_final_m` must be given.
     Chunk 0 also yields the reference as grid index −1. Yielded start/stop are grid flat indices. With MJX the next
@@ -320,7 +323,7 @@ def iter_chunks(config: SweepConfig, *, devices: list[jax.Device], traj_flat: np
     timings = timings if timings is not None else {}
     grid = flat_grid(config)
     lo, hi = flat_range or (0, grid.size)
-    plan = plan_for(config, devices, (lo, hi), dedupe=dedupe, grid=grid)
+    plan = plan or plan_for(config, devices, (lo, hi), dedupe=dedupe, grid=grid)
     traj_flat = np.asarray(traj_flat, np.int64)
     traj_flat = traj_flat[(traj_flat >= lo) & (traj_flat < hi)]
     reference = np.float32(np.nan if reference_final_m is None else reference_final_m)
@@ -354,13 +357,14 @@ def iter_chunks(config: SweepConfig, *, devices: list[jax.Device], traj_flat: np
                               trajectories={int(f): traj[n] for n, f in enumerate(kept)})
 
         t1 = time.perf_counter()
-        pending = None
+        pending, n_simulated = None, 0
         for i in range(plan.chunks.n_chunks):
             if i in skip:
                 continue
             if i != 0 and np.isnan(reference) and pending is None:
                 raise ValueError("the reference run (chunk 0) must be done first, or its final height given")
             start, stop = plan.chunks.rows(i)
+            n_simulated += stop - start
             rows = np.arange(start, start + plan.chunks.chunk_size if backend == "mjx" else stop)
             rows = np.where(rows < stop, rows, stop - 1)  # MJX: pad the last chunk by repeating its last row
             out = run(_grid_params(config, grid, rows, plan.run_starts))  # MJX: asynchronous dispatch
@@ -373,9 +377,7 @@ def iter_chunks(config: SweepConfig, *, devices: list[jax.Device], traj_flat: np
         if pending is not None:
             yield from finish(*pending)
         timings["run_s"] = timings.get("run_s", 0.0) + time.perf_counter() - t1
-        timings["n_simulated"] = timings.get("n_simulated", 0) + sum(
-            min(plan.chunks.rows(i)[1], plan.chunks.total_rows) - plan.chunks.rows(i)[0]
-            for i in range(plan.chunks.n_chunks) if i not in skip)
+        timings["n_simulated"] = timings.get("n_simulated", 0) + n_simulated
 
 
 def run_sweep(config: SweepConfig, *, device: str | None = None, backend: str = "mjx", progress: bool = True,
@@ -397,9 +399,10 @@ def run_sweep(config: SweepConfig, *, device: str | None = None, backend: str = 
     reference: dict[str, float] = {}
     ref_traj = np.zeros(0)
     kept: dict[int, np.ndarray] = {}
+    plan = plan_for(config, devs, dedupe=dedupe)
     with tqdm(total=config.n_configs, unit="cfg", disable=not progress, desc="sweep") as bar:
         for chunk in iter_chunks(config, devices=devs, traj_flat=traj_flat, timings=timings, backend=backend,
-                                 dedupe=dedupe):
+                                 dedupe=dedupe, plan=plan):
             if chunk.index == -1:
                 reference = {k: v[0].item() for k, v in chunk.metrics.items()}
                 ref_traj = chunk.trajectories[-1]
@@ -410,8 +413,7 @@ def run_sweep(config: SweepConfig, *, device: str | None = None, backend: str = 
             bar.update(chunk.stop - chunk.start)
     return SweepResult(config=config, metrics=flat, reference=reference, reference_trajectory=ref_traj,
                        trajectories=kept, traj_dt_s=config.timestep_s * TRAJ_STRIDE, device=describe_devices(devs),
-                       timings=timings, chunk_size=plan_for(config, devs, dedupe=dedupe).chunks.chunk_size,
-                       backend=backend)
+                       timings=timings, chunk_size=plan.chunks.chunk_size, backend=backend)
 
 
 # Measured configuration-steps per second (BENCHMARKS.md: 2-core CPU, one H100 at large batch), for --dry-run only.
@@ -507,7 +509,7 @@ def sweep_to_file(config: SweepConfig, out: str | os.PathLike, *, device: str | 
             chunks = iter_chunks(config, devices=devs, traj_flat=traj_flat, skip=skip, timings=timings,
                                  reference_final_m=None if ref is None else
                                  ref["metrics"].get(REFERENCE_KEY, ref["metrics"]["final_height_m"]),
-                                 backend=backend, flat_range=(lo, hi), dedupe=dedupe)
+                                 backend=backend, flat_range=(lo, hi), dedupe=dedupe, plan=sweep)
             for chunk in chunks:
                 if chunk.index == -1:
                     writer.write_reference(chunk.metrics, chunk.trajectories[-1])
