@@ -12,6 +12,7 @@ from __future__ import annotations
 import dataclasses
 import gzip
 import json
+import re
 import os
 import subprocess
 import sys
@@ -27,6 +28,7 @@ VARIANTS = {  # name: (XLA_FLAGS, model edits, RunSpec edits)
     "while-solver-loop": ("", {}, {"masked_solver_loop": False}),
     "unroll2": ("", {}, {"unroll": 2}),
     "line-search-scan": ("", {}, {"unroll_line_search": False}),
+    "xla-gathers": ("", {}, {"static_gathers": False}),
     "no-eulerdamp*": ("", {"no_eulerdamp": True}, {}),
     "condim1*": ("", {"condim": 1}, {}),
     "no-knee-limit*": ("", {"no_limit": True}, {}),
@@ -114,8 +116,54 @@ def profile(batch: int = 65536, n_steps: int = 100, top: int = 30, variant: str 
     total = sum(sum(v) for v in by_name.values())
     print(f"{variant}, batch {batch}, {n_steps} steps: wall {wall:.3f} s, {len(gpu)} device events "
           f"({len(gpu) / n_steps:.0f} per step), device busy {total / 1e6:.3f} s")
+    scopes = kernel_scopes(exe.as_text())
     for k, v in sorted(by_name.items(), key=lambda kv: -sum(kv[1]))[:top]:
-        print(f"{sum(v) / 1e3:9.1f} ms {len(v) / n_steps:6.1f}/step {sum(v) / len(v):8.1f} us  {k[:110]}")
+        print(f"{sum(v) / 1e3:9.1f} ms {len(v) / n_steps:6.1f}/step {sum(v) / len(v):8.1f} us  {k[:40]:40s} "
+              f"{scopes.get(k, '?')}"[:200])
+    by_scope: dict[str, list[float]] = {}
+    for k, v in by_name.items():
+        by_scope.setdefault(scopes.get(k, "(library or copy)  [").split("  [")[0], []).extend(v)
+    detail = os.environ.get("PROFILE_HLO_DETAIL")  # a path: the HLO of the top kernels, for reading
+    if detail:
+        with open(detail, "a") as fh:
+            for k, _ in sorted(by_name.items(), key=lambda kv: -sum(kv[1]))[:8]:
+                fh.write(f"==== {variant} batch {batch}: {k}\n{hlo_of(exe.as_text(), k)}\n")
+    print("by named scope (kernels per step, device time):")
+    for k, v in sorted(by_scope.items(), key=lambda kv: -sum(kv[1])):
+        print(f"{sum(v) / 1e3:9.1f} ms {len(v) / n_steps:6.1f}/step  {k}")
+
+
+SCOPE_NOISE = re.compile(r"^(vmap\(.*\)|while|body|cond|closed_call|jvp\(.*\)|checkpoint|remat|branch_\d+_fun|"
+                         r"jit\(.*\)|pjit|scan|eval_jaxpr)$")
+
+
+def kernel_scopes(hlo_text: str, depth: int = 5) -> dict[str, str]:
+    """Kernel name -> 'named-scope path  [result shape]' of its HLO instruction (JAX transforms and the primitive
+    dropped, `depth` levels). Kernel names are HLO names with '.' written as '_' (fusion.1 -> fusion_1)."""
+    scopes = {}
+    for name, shape, op_name in re.findall(
+            r'^\s*(?:ROOT\s+)?%?([\w.\-]+)\s*=\s*(\S+).*?metadata=\{op_name="([^"]*)"', hlo_text, re.M):
+        parts = [p for p in op_name.split("/")[:-1] if not SCOPE_NOISE.match(p)]
+        scopes[name.replace(".", "_")] = f"{'/'.join(parts[:depth]) or '(top)'}  [{shape[:40]}]"
+    return scopes
+
+
+def hlo_of(hlo_text: str, kernel: str, limit: int = 4000) -> str:
+    """The HLO instruction behind a kernel name and the computation it calls (truncated), for reading."""
+    lines = hlo_text.splitlines()
+    for line in lines:
+        m = re.match(r"\s*(?:ROOT\s+)?%?([\w.\-]+)\s*=", line)
+        if m and m.group(1).replace(".", "_") == kernel:
+            called = re.search(r"calls=%?([\w.\-]+)", line)
+            body = ""
+            if called:
+                start = next((i for i, x in enumerate(lines) if re.match(rf"\s*%?{re.escape(called.group(1))}\s", x)),
+                             None)
+                if start is not None:
+                    end = next((i for i in range(start, len(lines)) if lines[i].startswith("}")), start)
+                    body = "\n".join(lines[start:end + 1])
+            return (line + "\n" + body)[:limit]
+    return "(not found)"
 
 
 def main(argv: list[str]) -> None:

@@ -14,6 +14,12 @@ library functions are restored on exit):
   With `solver_iterations` set (and at most `MAX_MASKED_ITERATIONS`), the first becomes a fixed sequence of that
   many masked iterations (MJX's condition stops at `opt.iterations` anyway) and the second is unrolled: the same results, one straight-line program
   that XLA fuses into fewer kernels, and no host round trip.
+- Static gathers (optional). MJX picks rows of small per-body arrays with index arrays fixed by the model
+  (`scan._take`, and `x[[..], [..]]` such as the inertia's upper triangle in `com_pos`). Vmapped, each becomes an
+  XLA gather whose output puts the index axis before the batch axis; at batch 262 144 on an H100 the one in
+  `com_pos` alone took 0.70 ms of a 3.2 ms step. With `static_gathers`, index arrays of at most
+  `MAX_STATIC_INDICES` entries that are known at trace time are written as static slices joined by a
+  concatenate: the same values bit for bit, in a layout that keeps the batch axis first.
 """
 
 from __future__ import annotations
@@ -23,8 +29,10 @@ from collections.abc import Callable, Iterator
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 MAX_UNROLLED = 16  # rows; the unrolled code grows as n³/6 multiply-adds
+MAX_STATIC_INDICES = 64  # entries of a trace-time index array written as static slices (more: XLA's gather)
 MAX_MASKED_ITERATIONS = 8  # a longer solver loop stays MJX's while loop (the masked form is written out in full)
 SOLVER_MODULE = "mujoco.mjx._src.solver"  # the only loops the substitution touches are those of MJX's solver
 
@@ -56,6 +64,35 @@ def cho_solve_upper(u: jax.Array, b: jax.Array) -> jax.Array:
     return jnp.stack(x)
 
 
+def static_take_rows(x: jax.Array, idx: np.ndarray) -> jax.Array | None:
+    """x[idx] along axis 0 for a 1-D integer index array known at trace time, as static slices of the runs of
+    consecutive indices joined by one concatenate; None where that does not apply (large, empty or out of range)."""
+    idx = np.asarray(idx)
+    n = x.shape[0]
+    if idx.ndim != 1 or not 0 < idx.size <= MAX_STATIC_INDICES or idx.dtype.kind not in "iu" \
+            or (idx < -n).any() or (idx >= n).any():
+        return None
+    idx = np.where(idx < 0, idx + n, idx)
+    runs, start = [], 0
+    for k in range(1, idx.size + 1):
+        if k == idx.size or idx[k] != idx[k - 1] + 1:
+            runs.append(x[int(idx[start]):int(idx[k - 1]) + 1])
+            start = k
+    return runs[0] if len(runs) == 1 else jnp.concatenate(runs, axis=0)
+
+
+def _static_index_arrays(item) -> list[np.ndarray] | None:
+    """The index arrays of `arr[item]` when item is one integer array or a tuple of equally long 1-D integer
+    arrays/lists, all known at trace time (leading axes, nothing else); otherwise None."""
+    parts = item if isinstance(item, tuple) else (item,)
+    if not parts or any(isinstance(p, jax.core.Tracer) or not isinstance(p, (list, np.ndarray)) for p in parts):
+        return None
+    arrays = [np.asarray(p) for p in parts]
+    if any(a.ndim != 1 or a.dtype.kind not in "iu" for a in arrays) or len({a.size for a in arrays}) != 1:
+        return None
+    return arrays
+
+
 def _small(a: jax.Array) -> bool:
     return a.ndim == 2 and a.shape[0] == a.shape[1] and a.shape[0] <= MAX_UNROLLED
 
@@ -76,11 +113,15 @@ def masked_while_loop(max_iter: int) -> Callable:
 
 @contextlib.contextmanager
 def fast_step(unrolled_cholesky: bool = True, solver_iterations: int | None = None,
-              unroll_line_search: bool = True) -> Iterator[None]:
-    """While active, MJX's Cholesky calls on small 2-D matrices use the unrolled code, and (with
+              unroll_line_search: bool = True, static_gathers: bool = True) -> Iterator[None]:
+    """While active, MJX's Cholesky calls on small 2-D matrices use the unrolled code, (with
     `solver_iterations`, the model's `opt.iterations`) its solver loop is a fixed sequence of masked iterations
-    and its line search is unrolled."""
+    and its line search is unrolled, and (with `static_gathers`) its small trace-time gathers are static slices."""
+    from mujoco.mjx._src import scan as mjx_scan
+    from jax._src.numpy import indexing
+
     linalg, lax = jax.scipy.linalg, jax.lax
+    library_take, library_rewriting_take = mjx_scan._take, indexing.rewriting_take
     library_factor, library_solve = linalg.cho_factor, linalg.cho_solve
     library_while, library_scan = lax.while_loop, lax.scan
     masked = None
@@ -110,11 +151,31 @@ def fast_step(unrolled_cholesky: bool = True, solver_iterations: int | None = No
             kwargs["unroll"] = True
         return library_scan(f, init, xs, length, **kwargs)
 
+    def take(obj, idx):  # mjx_scan._take: the same pytree map, its gather branch as static slices
+        if isinstance(obj, np.ndarray):
+            return library_take(obj, idx)
+
+        def leaf(x):
+            taken = static_take_rows(x, idx) if x.shape[0] else None
+            return library_take(x, idx) if taken is None else taken
+
+        return jax.tree_util.tree_map(leaf, obj)
+
+    def rewriting_take(arr, idx, **kwargs):  # Tracer.__getitem__
+        arrays = None if kwargs else _static_index_arrays(idx)
+        if arrays is None or len(arrays) > np.ndim(arr) or arrays[0].size > MAX_STATIC_INDICES \
+                or any(((a < -d) | (a >= d)).any() for a, d in zip(arrays, np.shape(arr))):
+            return library_rewriting_take(arr, idx, **kwargs)
+        return jnp.stack([arr[tuple(int(a[k]) for a in arrays)] for k in range(arrays[0].size)])
+
     if unrolled_cholesky:
         linalg.cho_factor, linalg.cho_solve = cho_factor, cho_solve
+    if static_gathers:
+        mjx_scan._take, indexing.rewriting_take = take, rewriting_take
     lax.while_loop, lax.scan = while_loop, scan
     try:
         yield
     finally:
         linalg.cho_factor, linalg.cho_solve = library_factor, library_solve
         lax.while_loop, lax.scan = library_while, library_scan
+        mjx_scan._take, indexing.rewriting_take = library_take, library_rewriting_take

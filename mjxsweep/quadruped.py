@@ -124,6 +124,7 @@ class QuadSpec:
     dt: float
     keep_traj: bool = False  # also return per-step pitch and roll (the cases do; the sweep does not)
     snapshot_steps: tuple[int, ...] = ()  # return qpos after this many physics steps
+    static_gathers: bool = False  # fast_step: MJX's small trace-time gathers as static slices (set on GPUs)
 
 
 class QuadAcc(NamedTuple):
@@ -171,7 +172,7 @@ def quad_rollout(model: mjx.Model, data0: mjx.Data, params: QuadParams, spec: Qu
             ctrl, motor = knees_step(params.control, ctrl, q)
         spring = -params.k_passive * (q - q_ref)
         applied = data.qfrc_applied.at[kd].set(spring + motor.torque)
-        with jax.named_scope("physics"), fast_step():
+        with jax.named_scope("physics"), fast_step(static_gathers=spec.static_gathers):
             stepped = mjx.step(model, data.replace(qfrc_applied=applied))
         ok = (jnp.all(jnp.isfinite(stepped.qpos)) & jnp.all(jnp.isfinite(stepped.qvel))
               & jnp.all(jnp.abs(stepped.qvel) < MAX_SPEED))
@@ -299,7 +300,8 @@ def prepare_quadruped(settings: QuadSettings, criteria: QuadCriteria, history_le
     dt = settings.timestep_s
     spec = QuadSpec(layout=layout, n_steps=settings.n_steps, history_len=history_len,
                     final_steps=max(1, int(round(criteria.final_window_s / dt))), dt=dt, keep_traj=keep_traj,
-                    snapshot_steps=tuple(int(round(t / dt)) for t in settings.snapshot_s) if keep_traj else ())
+                    snapshot_steps=tuple(int(round(t / dt)) for t in settings.snapshot_s) if keep_traj else (),
+                    static_gathers=(device or jax.devices()[0]).platform != "cpu")
     return QuadSimulator(mj_model=mj_model, model=mjx.put_model(mj_model, device=device),
                          data0=mjx.put_data(mj_model, mj_data, device=device), spec=spec)
 

@@ -45,6 +45,7 @@ class RunSpec:
     masked_solver_loop: bool = True  # fast_step: the solver loop as opt.iterations masked iterations (False: MJX's)
     unroll_line_search: bool = True  # fast_step: with masked_solver_loop, unroll MJX's line-search scan (GPU: 16 %
     # faster at batch 4725; CPU: 1.6x slower, so sweep.prepare turns it off there)
+    static_gathers: bool = True  # fast_step: MJX's small trace-time gathers as static slices (False: XLA gathers)
 
 
 class RunOutput(NamedTuple):
@@ -65,7 +66,8 @@ def rollout(model: mjx.Model, data0: mjx.Data, params: LegParams, spec: RunSpec)
             ctrl, motor = controller_step(params.control, ctrl, q)
         spring = -params.k_passive * (q - q_ref)
         applied = data.qfrc_applied.at[lay.knee_dof].set(spring + motor.torque)
-        with jax.named_scope("physics"), fast_step(spec.unrolled_cholesky, iterations, spec.unroll_line_search):
+        with jax.named_scope("physics"), fast_step(spec.unrolled_cholesky, iterations, spec.unroll_line_search,
+                                                          spec.static_gathers):
             stepped = mjx.step(model, data.replace(qfrc_applied=applied))
         ok = (jnp.all(jnp.isfinite(stepped.qpos)) & jnp.all(jnp.isfinite(stepped.qvel))
               & jnp.all(jnp.abs(stepped.qvel) < MAX_SPEED))

@@ -1,4 +1,4 @@
-"""fast_step: the unrolled Cholesky and the masked solver loop against the library code they replace."""
+"""fast_step: the unrolled Cholesky, the masked solver loop and the static gathers against the library code."""
 
 import dataclasses
 
@@ -9,7 +9,8 @@ import pytest
 
 from mjxsweep.bench import _random_params
 from mjxsweep.config import make_config
-from mjxsweep.fast_step import MAX_UNROLLED, cho_solve_upper, cholesky_upper, fast_step
+from mjxsweep.fast_step import (MAX_STATIC_INDICES, MAX_UNROLLED, cho_solve_upper, cholesky_upper, fast_step,
+                                 static_take_rows)
 from mjxsweep.sweep import prepare, simulate_chunk
 
 
@@ -55,3 +56,45 @@ def test_fast_step_matches_the_library_step():
     shipped = run(masked_solver_loop=False)
     np.testing.assert_array_equal(run(masked_solver_loop=True, unroll_line_search=True), shipped)
     assert np.abs(shipped - library).max() < 2e-5  # m; the MJX vs MuJoCo C tolerance is 5e-5 (test_physics)
+
+
+@pytest.mark.parametrize("idx", [[2, 0, 1], [0, 1, 2], [3, 3, 1, 2], [-1, 0]])
+def test_static_take_rows_matches_numpy(idx):
+    x = np.arange(4 * 3, dtype=np.float32).reshape(4, 3)
+    out = static_take_rows(jnp.asarray(x), np.array(idx))
+    np.testing.assert_array_equal(np.asarray(out), x[np.array(idx)])
+
+
+def test_static_take_rows_declines_what_it_cannot_write_as_slices():
+    x = jnp.zeros((4, 2))
+    assert static_take_rows(x, np.array([0, 4])) is None  # out of range: the library's gather semantics
+    assert static_take_rows(x, np.zeros(MAX_STATIC_INDICES + 1, int)) is None
+    assert static_take_rows(x, np.array([[0, 1]])) is None
+
+
+def test_static_gathers_give_the_same_values_and_fewer_gathers():
+    from mujoco.mjx._src import scan as mjx_scan
+
+    x = np.arange(5 * 3 * 3, dtype=np.float32).reshape(5, 3, 3)
+    upper = ([0, 1, 2, 0, 0, 1], [0, 1, 2, 1, 2, 2])
+
+    def pick(a):  # the two forms MJX uses: Tracer indexing with index lists, and scan._take
+        return a[:, 0][upper], mjx_scan._take(a, np.array([4, 0, 2]))
+
+    library = jax.jit(pick).lower(x)
+    with fast_step():
+        static = jax.jit(jax.vmap(pick)).lower(x[None])
+        for got, want in zip(jax.jit(pick)(x), pick(x)):  # in eager mode too
+            np.testing.assert_array_equal(np.asarray(got), np.asarray(want))
+        assert static.as_text().count("gather") == 0
+    assert library.as_text().count("gather") > 0
+    assert mjx_scan._take.__module__ == "mujoco.mjx._src.scan"  # restored on exit
+
+
+def test_static_gathers_keep_the_physics():
+    config = make_config({"duration_s": 0.6, "final_window_s": 0.1})
+    sim = prepare(config, history_len=128)
+    params = _random_params(config, 12, seed=5)
+    run = lambda sg: np.asarray(simulate_chunk(sim.model, sim.data0, params,
+                                               dataclasses.replace(sim.spec, static_gathers=sg)).heights)
+    assert np.abs(run(True) - run(False)).max() < 1e-6  # m: the same values, float32 fusion-order rounding only
