@@ -28,7 +28,7 @@ VARIANTS = {  # name: (XLA_FLAGS, model edits, RunSpec edits)
     "while-solver-loop": ("", {}, {"masked_solver_loop": False}),
     "unroll2": ("", {}, {"unroll": 2}),
     "line-search-scan": ("", {}, {"unroll_line_search": False}),
-    "xla-gathers": ("", {}, {"static_gathers": False}),
+    "static-gathers": ("", {}, {"static_gathers": True}),
     "no-eulerdamp*": ("", {"no_eulerdamp": True}, {}),
     "condim1*": ("", {"condim": 1}, {}),
     "no-knee-limit*": ("", {"no_limit": True}, {}),

@@ -9,7 +9,7 @@ ms() { python3 -m mjxsweep "$@" 2>&1 | quiet; }
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv | tee "$OUT/gpu.txt"
 python3 -c "import jax, mujoco; print('jax', jax.__version__, 'mujoco', mujoco.__version__, jax.devices())" 2>&1 | quiet | tee -a "$OUT/gpu.txt"
 echo "== knobs (A/B, one process per variant)"
-KNOB_BATCHES=4725,262144 timeout 170 python3 benchmarks/gpu_knobs.py ${KNOBS:-shipped xla-gathers while-solver-loop line-search-scan} 2>&1 | quiet | tee "$OUT/knobs.txt"
+KNOB_BATCHES=4725,262144 timeout 170 python3 benchmarks/gpu_knobs.py ${KNOBS:-shipped static-gathers while-solver-loop line-search-scan} 2>&1 | quiet | tee "$OUT/knobs.txt"
 echo "== kernel profile"; timeout 40 python3 benchmarks/gpu_knobs.py --profile shipped 4725 2>&1 | quiet | tee "$OUT/profile.txt"
 echo "== paper grid, cold compile cache"; timeout 60 python3 -m mjxsweep sweep --out "$OUT/leg_gpu.h5" --force --quiet --no-plots 2>&1 | quiet | tee "$OUT/sweep_cold.txt"
 echo "== paper grid, warm persistent cache (new process)"; timeout 60 python3 -m mjxsweep sweep --out /tmp/leg_gpu2.h5 --force --quiet --no-plots 2>&1 | quiet | tee "$OUT/sweep_warm.txt"

@@ -19,7 +19,8 @@ library functions are restored on exit):
   XLA gather whose output puts the index axis before the batch axis; at batch 262 144 on an H100 the one in
   `com_pos` alone took 0.70 ms of a 3.2 ms step. With `static_gathers`, index arrays of at most
   `MAX_STATIC_INDICES` entries that are known at trace time are written as static slices joined by a
-  concatenate: the same values bit for bit, in a layout that keeps the batch axis first.
+  concatenate: the same values bit for bit, in a layout that keeps the batch axis first. Off by default: on a
+  CPU the rollout got 1.2x slower with it, and its GPU effect is not yet measured.
 """
 
 from __future__ import annotations
@@ -113,7 +114,7 @@ def masked_while_loop(max_iter: int) -> Callable:
 
 @contextlib.contextmanager
 def fast_step(unrolled_cholesky: bool = True, solver_iterations: int | None = None,
-              unroll_line_search: bool = True, static_gathers: bool = True) -> Iterator[None]:
+              unroll_line_search: bool = True, static_gathers: bool = False) -> Iterator[None]:
     """While active, MJX's Cholesky calls on small 2-D matrices use the unrolled code, (with
     `solver_iterations`, the model's `opt.iterations`) its solver loop is a fixed sequence of masked iterations
     and its line search is unrolled, and (with `static_gathers`) its small trace-time gathers are static slices."""

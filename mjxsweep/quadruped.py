@@ -124,7 +124,7 @@ class QuadSpec:
     dt: float
     keep_traj: bool = False  # also return per-step pitch and roll (the cases do; the sweep does not)
     snapshot_steps: tuple[int, ...] = ()  # return qpos after this many physics steps
-    static_gathers: bool = False  # fast_step: MJX's small trace-time gathers as static slices (set on GPUs)
+    static_gathers: bool = False  # fast_step: MJX's small trace-time gathers as static slices (see RunSpec)
 
 
 class QuadAcc(NamedTuple):
@@ -300,8 +300,7 @@ def prepare_quadruped(settings: QuadSettings, criteria: QuadCriteria, history_le
     dt = settings.timestep_s
     spec = QuadSpec(layout=layout, n_steps=settings.n_steps, history_len=history_len,
                     final_steps=max(1, int(round(criteria.final_window_s / dt))), dt=dt, keep_traj=keep_traj,
-                    snapshot_steps=tuple(int(round(t / dt)) for t in settings.snapshot_s) if keep_traj else (),
-                    static_gathers=(device or jax.devices()[0]).platform != "cpu")
+                    snapshot_steps=tuple(int(round(t / dt)) for t in settings.snapshot_s) if keep_traj else ())
     return QuadSimulator(mj_model=mj_model, model=mjx.put_model(mj_model, device=device),
                          data0=mjx.put_data(mj_model, mj_data, device=device), spec=spec)
 

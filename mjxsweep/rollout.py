@@ -45,7 +45,8 @@ class RunSpec:
     masked_solver_loop: bool = True  # fast_step: the solver loop as opt.iterations masked iterations (False: MJX's)
     unroll_line_search: bool = True  # fast_step: with masked_solver_loop, unroll MJX's line-search scan (GPU: 16 %
     # faster at batch 4725; CPU: 1.6x slower, so sweep.prepare turns it off there)
-    static_gathers: bool = True  # fast_step: MJX's small trace-time gathers as static slices (False: XLA gathers)
+    static_gathers: bool = False  # fast_step: MJX's small trace-time gathers as static slices (CPU: 1.2x slower;
+    # GPU: not yet measured, so off; benchmarks/gpu_knobs.py static-gathers)
 
 
 class RunOutput(NamedTuple):

@@ -59,7 +59,7 @@ def prepare(config: SweepConfig, history_len: int, device: jax.Device | None = N
     platform = (device or jax.devices()[0]).platform
     spec = RunSpec(layout=layout, n_steps=config.n_steps, history_len=history_len,
                    final_steps=max(1, int(round(config.final_window_s / config.timestep_s))), dt=config.timestep_s,
-                   unroll_line_search=platform != "cpu", static_gathers=platform != "cpu")
+                   unroll_line_search=platform != "cpu")
     return Simulator(mj_model=mj_model, model=model, data0=data0, layout=layout, spec=spec)
 
 

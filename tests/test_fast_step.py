@@ -82,7 +82,7 @@ def test_static_gathers_give_the_same_values_and_fewer_gathers():
         return a[:, 0][upper], mjx_scan._take(a, np.array([4, 0, 2]))
 
     library = jax.jit(pick).lower(x)
-    with fast_step():
+    with fast_step(static_gathers=True):
         static = jax.jit(jax.vmap(pick)).lower(x[None])
         for got, want in zip(jax.jit(pick)(x), pick(x)):  # in eager mode too
             np.testing.assert_array_equal(np.asarray(got), np.asarray(want))
