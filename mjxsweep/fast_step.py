@@ -118,11 +118,7 @@ def fast_step(unrolled_cholesky: bool = True, solver_iterations: int | None = No
     """While active, MJX's Cholesky calls on small 2-D matrices use the unrolled code, (with
     `solver_iterations`, the model's `opt.iterations`) its solver loop is a fixed sequence of masked iterations
     and its line search is unrolled, and (with `static_gathers`) its small trace-time gathers are static slices."""
-    from mujoco.mjx._src import scan as mjx_scan
-    from jax._src.numpy import indexing
-
     linalg, lax = jax.scipy.linalg, jax.lax
-    library_take, library_rewriting_take = mjx_scan._take, indexing.rewriting_take
     library_factor, library_solve = linalg.cho_factor, linalg.cho_solve
     library_while, library_scan = lax.while_loop, lax.scan
     masked = None
@@ -152,7 +148,30 @@ def fast_step(unrolled_cholesky: bool = True, solver_iterations: int | None = No
             kwargs["unroll"] = True
         return library_scan(f, init, xs, length, **kwargs)
 
-    def take(obj, idx):  # mjx_scan._take: the same pytree map, its gather branch as static slices
+    patches = [(lax, "while_loop", while_loop), (lax, "scan", scan)]  # (owner, attribute, replacement)
+    if unrolled_cholesky:
+        patches += [(linalg, "cho_factor", cho_factor), (linalg, "cho_solve", cho_solve)]
+    if static_gathers:
+        patches += _static_gather_patches()
+    saved = [(owner, name, getattr(owner, name)) for owner, name, _ in patches]
+    for owner, name, replacement in patches:
+        setattr(owner, name, replacement)
+    try:
+        yield
+    finally:
+        for owner, name, library in saved:
+            setattr(owner, name, library)
+
+
+def _static_gather_patches() -> list[tuple[object, str, Callable]]:
+    """Replacements for MJX's `scan._take` and for Tracer indexing (`x[idx]`), with static slices where
+    `static_take_rows` / `_static_index_arrays` apply and the library call everywhere else."""
+    from jax._src.numpy import indexing  # Tracer.__getitem__ looks `indexing.rewriting_take` up at call time
+    from mujoco.mjx._src import scan as mjx_scan
+
+    library_take, library_rewriting_take = mjx_scan._take, indexing.rewriting_take
+
+    def take(obj, idx):  # the same pytree map as MJX's, its gather branch as static slices
         if isinstance(obj, np.ndarray):
             return library_take(obj, idx)
 
@@ -162,21 +181,11 @@ def fast_step(unrolled_cholesky: bool = True, solver_iterations: int | None = No
 
         return jax.tree_util.tree_map(leaf, obj)
 
-    def rewriting_take(arr, idx, **kwargs):  # Tracer.__getitem__
+    def rewriting_take(arr, idx, **kwargs):
         arrays = None if kwargs else _static_index_arrays(idx)
         if arrays is None or len(arrays) > np.ndim(arr) or arrays[0].size > MAX_STATIC_INDICES \
                 or any(((a < -d) | (a >= d)).any() for a, d in zip(arrays, np.shape(arr))):
             return library_rewriting_take(arr, idx, **kwargs)
         return jnp.stack([arr[tuple(int(a[k]) for a in arrays)] for k in range(arrays[0].size)])
 
-    if unrolled_cholesky:
-        linalg.cho_factor, linalg.cho_solve = cho_factor, cho_solve
-    if static_gathers:
-        mjx_scan._take, indexing.rewriting_take = take, rewriting_take
-    lax.while_loop, lax.scan = while_loop, scan
-    try:
-        yield
-    finally:
-        linalg.cho_factor, linalg.cho_solve = library_factor, library_solve
-        lax.while_loop, lax.scan = library_while, library_scan
-        mjx_scan._take, indexing.rewriting_take = library_take, library_rewriting_take
+    return [(mjx_scan, "_take", take), (indexing, "rewriting_take", rewriting_take)]
