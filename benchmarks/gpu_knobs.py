@@ -12,8 +12,8 @@ from __future__ import annotations
 import dataclasses
 import gzip
 import json
-import re
 import os
+import re
 import subprocess
 import sys
 import time
