@@ -280,7 +280,9 @@ def _setup_jax(device: str | None) -> None:
     cache = os.environ.get("MJXSWEEP_CACHE_DIR", str(Path.home() / ".cache" / "mjxsweep" / "jax"))
     if cache and cache.lower() != "off":
         jax.config.update("jax_compilation_cache_dir", cache)
-        jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
+        # every program, however quick to compile: a rerun then compiles nothing (the sweep's summary program
+        # compiles in < 1 s, JAX's default threshold; caching it took a CPU rerun from 0.78 s to 0.60 s)
+        jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
         jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
 
 
