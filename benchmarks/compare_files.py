@@ -30,15 +30,15 @@ def compare(a_path: str, b_path: str, settle_margin: float = 0.02, height_margin
     dh = np.abs(a["metrics"]["final_height_m"] - b["metrics"]["final_height_m"])
     sa, sb = a["metrics"]["settling_time_s"], b["metrics"]["settling_time_s"]
     finite = np.isfinite(sa) & np.isfinite(sb)  # never settled (inf) on either side: no difference to take
-    ds = np.where(finite, np.abs(np.where(finite, sa, 0) - np.where(finite, sb, 0)), np.nan)
+    ds = np.abs(sa[finite] - sb[finite])
     return {
         "cells": int(va.size), "verdicts_differ": int(diff.sum()), "differ_near_threshold": int((diff & near_any).sum()),
         "differ_far_from_threshold": int((diff & ~near_any).sum()),
         "settle_margin_s": settle_margin, "height_margin_m": height_margin,
         "final_height_abs_diff_m": {"median": float(np.nanmedian(dh)), "p99": float(np.nanpercentile(dh, 99)),
                                     "max": float(np.nanmax(dh))},
-        "settling_abs_diff_s": {"median": float(np.median(ds[finite])), "p99": float(np.percentile(ds[finite], 99)),
-                                "max": float(ds[finite].max())},
+        "settling_abs_diff_s": {"median": float(np.median(ds)), "p99": float(np.percentile(ds, 99)),
+                                "max": float(ds.max())},
         "a": {"device": a["attrs"].get("device"), "backend": a["attrs"].get("backend", "mjx")},
         "b": {"device": b["attrs"].get("device"), "backend": b["attrs"].get("backend", "mjx")},
         "far_cells": [dict(zip(("lam", "delay_s", "freq_hz", "duty"), (float(a["axes"][k][i]) for k, i in

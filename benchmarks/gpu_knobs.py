@@ -116,18 +116,21 @@ def profile(batch: int = 65536, n_steps: int = 100, top: int = 30, variant: str 
     total = sum(sum(v) for v in by_name.values())
     print(f"{variant}, batch {batch}, {n_steps} steps: wall {wall:.3f} s, {len(gpu)} device events "
           f"({len(gpu) / n_steps:.0f} per step), device busy {total / 1e6:.3f} s")
-    scopes = kernel_scopes(exe.as_text())
-    for k, v in sorted(by_name.items(), key=lambda kv: -sum(kv[1]))[:top]:
+    hlo = exe.as_text()
+    scopes = kernel_scopes(hlo)
+    ranked = sorted(by_name.items(), key=lambda kv: -sum(kv[1]))
+    for k, v in ranked[:top]:
+        scope, shape = scopes.get(k, ("?", ""))
         print(f"{sum(v) / 1e3:9.1f} ms {len(v) / n_steps:6.1f}/step {sum(v) / len(v):8.1f} us  {k[:40]:40s} "
-              f"{scopes.get(k, '?')}"[:200])
-    by_scope: dict[str, list[float]] = {}
-    for k, v in by_name.items():
-        by_scope.setdefault(scopes.get(k, "(library or copy)  [").split("  [")[0], []).extend(v)
+              f"{scope}  [{shape}]"[:200])
     detail = os.environ.get("PROFILE_HLO_DETAIL")  # a path: the HLO of the top kernels, for reading
     if detail:
         with open(detail, "a") as fh:
-            for k, _ in sorted(by_name.items(), key=lambda kv: -sum(kv[1]))[:8]:
-                fh.write(f"==== {variant} batch {batch}: {k}\n{hlo_of(exe.as_text(), k)}\n")
+            for k, _ in ranked[:8]:
+                fh.write(f"==== {variant} batch {batch}: {k}\n{hlo_of(hlo, k)}\n")
+    by_scope: dict[str, list[float]] = {}
+    for k, v in by_name.items():
+        by_scope.setdefault(scopes.get(k, ("(library or copy)",))[0], []).extend(v)
     print("by named scope (kernels per step, device time):")
     for k, v in sorted(by_scope.items(), key=lambda kv: -sum(kv[1])):
         print(f"{sum(v) / 1e3:9.1f} ms {len(v) / n_steps:6.1f}/step  {k}")
@@ -137,14 +140,14 @@ SCOPE_NOISE = re.compile(r"^(vmap\(.*\)|while|body|cond|closed_call|jvp\(.*\)|ch
                          r"jit\(.*\)|pjit|scan|eval_jaxpr)$")
 
 
-def kernel_scopes(hlo_text: str, depth: int = 5) -> dict[str, str]:
-    """Kernel name -> 'named-scope path  [result shape]' of its HLO instruction (JAX transforms and the primitive
+def kernel_scopes(hlo_text: str, depth: int = 5) -> dict[str, tuple[str, str]]:
+    """Kernel name -> (named-scope path, result shape) of its HLO instruction (JAX transforms and the primitive
     dropped, `depth` levels). Kernel names are HLO names with '.' written as '_' (fusion.1 -> fusion_1)."""
     scopes = {}
     for name, shape, op_name in re.findall(
             r'^\s*(?:ROOT\s+)?%?([\w.\-]+)\s*=\s*(\S+).*?metadata=\{op_name="([^"]*)"', hlo_text, re.M):
         parts = [p for p in op_name.split("/")[:-1] if not SCOPE_NOISE.match(p)]
-        scopes[name.replace(".", "_")] = f"{'/'.join(parts[:depth]) or '(top)'}  [{shape[:40]}]"
+        scopes[name.replace(".", "_")] = ("/".join(parts[:depth]) or "(top)", shape[:40])
     return scopes
 
 

@@ -86,7 +86,7 @@ def _static_index_arrays(item) -> list[np.ndarray] | None:
     """The index arrays of `arr[item]` when item is one integer array or a tuple of equally long 1-D integer
     arrays/lists, all known at trace time (leading axes, nothing else); otherwise None."""
     parts = item if isinstance(item, tuple) else (item,)
-    if not parts or any(isinstance(p, jax.core.Tracer) or not isinstance(p, (list, np.ndarray)) for p in parts):
+    if not parts or any(not isinstance(p, (list, np.ndarray)) for p in parts):  # a Tracer is neither
         return None
     arrays = [np.asarray(p) for p in parts]
     if any(a.ndim != 1 or a.dtype.kind not in "iu" for a in arrays) or len({a.size for a in arrays}) != 1:

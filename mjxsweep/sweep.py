@@ -164,8 +164,9 @@ def _bucket(n: int) -> int:
 @dataclasses.dataclass(frozen=True)
 class SweepPlan:
     """What a sweep simulates: chunks over extended rows (row 0 = the λ = 1 reference, row r ≥ 1 = run r − 1 of
-    identical configurations, see grid.run_starts) of the flat range [lo, hi)."""
+    identical configurations, see grid.run_starts) of the flat range [lo, hi) of `grid`."""
 
+    grid: FlatGrid
     chunks: ChunkPlan
     run_starts: np.ndarray  # (n_runs,) flat index of each run's first configuration
     hi: int
@@ -186,16 +187,17 @@ class SweepPlan:
 
 
 def plan_for(config: SweepConfig, devices: list[jax.Device], flat_range: tuple[int, int] | None = None, *,
-             dedupe: bool = True, grid: FlatGrid | None = None) -> SweepPlan:
+             dedupe: bool = True) -> SweepPlan:
     """The sweep plan of flat range [lo, hi) (default: the whole grid): with `dedupe`, one simulation per run of
     identical neighbouring configurations, else one per configuration.
 
     With several devices the chunk is a multiple of their number and the memory limit applies per device.
     """
     lo, hi = flat_range or (0, config.n_configs)
-    starts = run_starts(grid or flat_grid(config), lo, hi) if dedupe else np.arange(lo, hi, dtype=np.int64)
+    grid = flat_grid(config)
+    starts = run_starts(grid, lo, hi) if dedupe else np.arange(lo, hi, dtype=np.int64)
     limit = auto_chunk_limit(devices[0], config.n_steps) * len(devices)
-    return SweepPlan(chunks=chunk_plan(len(starts) + 1, config.chunk, limit, multiple=len(devices)),
+    return SweepPlan(grid=grid, chunks=chunk_plan(len(starts) + 1, config.chunk, limit, multiple=len(devices)),
                      run_starts=starts, hi=hi)
 
 
@@ -259,7 +261,7 @@ def _grid_params(config: SweepConfig, grid: FlatGrid, rows: np.ndarray, run_star
                       np.where(ref, 1, grid.period_steps[g]), np.where(ref, 1, grid.on_steps[g]))
 
 
-def make_backend(config: SweepConfig, grid: FlatGrid, plan: SweepPlan, backend: str, devices: list[jax.Device]):
+def make_backend(config: SweepConfig, plan: SweepPlan, backend: str, devices: list[jax.Device]):
     """Callables `run` LegParams (chunk,) -> RunOutput and `summarize` (RunOutput, Verdict, rows) -> (metrics,
     trajectories) for the chosen backend, and the static RunSpec.
 
@@ -269,16 +271,16 @@ def make_backend(config: SweepConfig, grid: FlatGrid, plan: SweepPlan, backend: 
     if backend == "native":
         from .native import NativeBackend
 
-        native = NativeBackend(config, grid.history_len)
+        native = NativeBackend(config, plan.grid.history_len)
         return native, functools.partial(summarize_chunk, spec=native.spec), native.spec
-    sim = prepare(config, grid.history_len, devices[0])
+    sim = prepare(config, plan.grid.history_len, devices[0])
     mesh = jax.sharding.Mesh(np.array(devices), ("batch",))
     batch = jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec("batch"))
     replicated = jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec())
     model, data0 = jax.device_put((sim.model, sim.data0), replicated)
     place = lambda params: jax.device_put(params, batch)
     rows = np.arange(plan.chunks.chunk_size) % plan.chunks.total_rows
-    proto = place(_grid_params(config, grid, rows, plan.run_starts))
+    proto = place(_grid_params(config, plan.grid, rows, plan.run_starts))
     verdict = Verdict(*(jax.ShapeDtypeStruct((), jnp.float32) for _ in Verdict._fields))
     rows_shape = jax.ShapeDtypeStruct((MAX_TRAJ_PER_CHUNK,), jnp.int32)
     directory = program_cache_dir()
@@ -306,14 +308,10 @@ def resolve_backend(name: str | None, device: jax.Device) -> str:
     return name
 
 
-def iter_chunks(config: SweepConfig, *, devices: list[jax.Device], traj_flat: np.ndarray,
+def iter_chunks(config: SweepConfig, plan: SweepPlan, *, devices: list[jax.Device], traj_flat: np.ndarray,
                 skip: set[int] = frozenset(), reference_final_m: float | None = None, timings: dict | None = None,
-                backend: str = "mjx", flat_range: tuple[int, int] | None = None,
-                dedupe: bool = True, plan: SweepPlan | None = None) -> Iterator[ChunkResult]:
-    """Simulate grid configurations [lo, hi) (default: all) chunk by chunk, skipping chunk indices in `skip`.
-
-    `plan` is the caller's `plan_for(config, devices, (lo, hi), dedupe=dedupe)` when it has one (its chunk indices
-    are what `skip` refers to); otherwise it is made here.
+                backend: str = "mjx") -> Iterator[ChunkResult]:
+    """Simulate the configurations of `plan` (from `plan_for`) chunk by chunk, skipping chunk indices in `skip`.
 
     The reference is chunk 0's row 0; when chunk 0 is skipped (resume), `reference_final_m` must be given.
     Chunk 0 also yields the reference as grid index −1. Yielded start/stop are grid flat indices. With MJX the next
@@ -321,15 +319,13 @@ def iter_chunks(config: SweepConfig, *, devices: list[jax.Device], traj_flat: np
     host (and an interrupted sweep loses at most the chunks in flight).
     """
     timings = timings if timings is not None else {}
-    grid = flat_grid(config)
-    lo, hi = flat_range or (0, grid.size)
-    plan = plan or plan_for(config, devices, (lo, hi), dedupe=dedupe, grid=grid)
     traj_flat = np.asarray(traj_flat, np.int64)
-    traj_flat = traj_flat[(traj_flat >= lo) & (traj_flat < hi)]
     reference = np.float32(np.nan if reference_final_m is None else reference_final_m)
+    fixed = tuple(np.float32(x) for x in (config.settle_band, config.drop_height_m, config.max_settling_s,
+                                          config.min_final_height_m))  # the verdict inputs other than the reference
     with jax.default_device(devices[0]):
         t0 = time.perf_counter()
-        run, summarize, spec = make_backend(config, grid, plan, backend, devices)
+        run, summarize, spec = make_backend(config, plan, backend, devices)
         timings["compile_s"] = timings.get("compile_s", 0.0) + time.perf_counter() - t0
 
         def finish(i: int, out: RunOutput) -> Iterator[ChunkResult]:
@@ -342,9 +338,7 @@ def iter_chunks(config: SweepConfig, *, devices: list[jax.Device], traj_flat: np
                 raise ValueError(f"trajectories: at most {MAX_TRAJ_PER_CHUNK} kept trajectories per chunk")
             sel = np.zeros(MAX_TRAJ_PER_CHUNK, np.int32)
             sel[:rows.size] = rows
-            verdict = Verdict(*(np.float32(x) for x in (config.settle_band, config.drop_height_m,
-                                                         config.max_settling_s, config.min_final_height_m)), reference)
-            metrics, traj, reference = summarize(out, verdict, sel)
+            metrics, traj, reference = summarize(out, Verdict(*fixed, reference), sel)
             reference = np.float32(reference)
             metrics = {k: np.asarray(v)[: stop - start] for k, v in metrics.items()}
             traj = np.asarray(traj)[:rows.size]
@@ -367,7 +361,7 @@ def iter_chunks(config: SweepConfig, *, devices: list[jax.Device], traj_flat: np
             n_simulated += stop - start
             rows = np.arange(start, start + plan.chunks.chunk_size if backend == "mjx" else stop)
             rows = np.where(rows < stop, rows, stop - 1)  # MJX: pad the last chunk by repeating its last row
-            out = run(_grid_params(config, grid, rows, plan.run_starts))  # MJX: asynchronous dispatch
+            out = run(_grid_params(config, plan.grid, rows, plan.run_starts))  # MJX: asynchronous dispatch
             if pending is not None:
                 yield from finish(*pending)
             pending = (i, out)
@@ -401,8 +395,7 @@ def run_sweep(config: SweepConfig, *, device: str | None = None, backend: str = 
     kept: dict[int, np.ndarray] = {}
     plan = plan_for(config, devs, dedupe=dedupe)
     with tqdm(total=config.n_configs, unit="cfg", disable=not progress, desc="sweep") as bar:
-        for chunk in iter_chunks(config, devices=devs, traj_flat=traj_flat, timings=timings, backend=backend,
-                                 dedupe=dedupe, plan=plan):
+        for chunk in iter_chunks(config, plan, devices=devs, traj_flat=traj_flat, timings=timings, backend=backend):
             if chunk.index == -1:
                 reference = {k: v[0].item() for k, v in chunk.metrics.items()}
                 ref_traj = chunk.trajectories[-1]
@@ -506,10 +499,10 @@ def sweep_to_file(config: SweepConfig, out: str | os.PathLike, *, device: str | 
         started = time.perf_counter()
         with tqdm(total=hi - lo, initial=hi - lo - todo, unit="cfg", disable=not progress,
                   desc=f"sweep [{describe_devices(devs)}, {backend}]", dynamic_ncols=True) as bar:
-            chunks = iter_chunks(config, devices=devs, traj_flat=traj_flat, skip=skip, timings=timings,
+            chunks = iter_chunks(config, sweep, devices=devs, traj_flat=traj_flat, skip=skip, timings=timings,
                                  reference_final_m=None if ref is None else
                                  ref["metrics"].get(REFERENCE_KEY, ref["metrics"]["final_height_m"]),
-                                 backend=backend, flat_range=(lo, hi), dedupe=dedupe, plan=sweep)
+                                 backend=backend)
             for chunk in chunks:
                 if chunk.index == -1:
                     writer.write_reference(chunk.metrics, chunk.trajectories[-1])
