@@ -13,6 +13,7 @@ KNOB_BATCHES=4725,262144 timeout 170 python3 benchmarks/gpu_knobs.py ${KNOBS:-sh
 echo "== kernel profile"; timeout 40 python3 benchmarks/gpu_knobs.py --profile shipped 4725 2>&1 | quiet | tee "$OUT/profile.txt"
 echo "== paper grid, cold compile cache"; timeout 60 python3 -m mjxsweep sweep --out "$OUT/leg_gpu.h5" --force --quiet --no-plots 2>&1 | quiet | tee "$OUT/sweep_cold.txt"
 echo "== paper grid, warm persistent cache (new process)"; timeout 60 python3 -m mjxsweep sweep --out /tmp/leg_gpu2.h5 --force --quiet --no-plots 2>&1 | quiet | tee "$OUT/sweep_warm.txt"
+echo "== start-up phases, cold then rerun"; for i in 1 2; do timeout 60 python3 benchmarks/rerun_split.py 2>&1 | quiet; done | tee "$OUT/rerun_split.txt"
 echo "== dense preset"; timeout 90 python3 -m mjxsweep sweep --preset dense --out /tmp/dense.h5 --force --quiet --no-plots 2>&1 | quiet | tee "$OUT/dense.txt"
 echo "== bench"; timeout 150 python3 -m mjxsweep bench --batch ${BENCH_BATCHES:-4725,262144,1048576} --repeats 2 --native 4 --json "$OUT/bench_gpu.json" 2>&1 | quiet | tee "$OUT/bench.txt"
 ls -la "$OUT"

@@ -275,6 +275,10 @@ def _setup_jax(device: str | None) -> None:
     """Process-wide JAX settings belong to the CLI: platform choice and the persistent compilation cache."""
     if device == "cpu":
         os.environ.setdefault("JAX_PLATFORMS", "cpu")
+    # A GPU allocates on demand instead of reserving 75 % of its memory at the first transfer, which took 0.9 s on
+    # an H100 (a paper-grid rerun's compile 2.35 -> 1.46 s; run times unchanged; BENCHMARKS.md). The allocator's
+    # limit, which the chunk size is planned from, stays the same. An explicit setting wins.
+    os.environ.setdefault("XLA_PYTHON_CLIENT_PREALLOCATE", "false")
     import jax
 
     cache = os.environ.get("MJXSWEEP_CACHE_DIR", str(Path.home() / ".cache" / "mjxsweep" / "jax"))

@@ -161,3 +161,15 @@ def test_dry_run_prints_plan_and_estimate(capsys):
     assert main(["sweep", "--dry-run", "--preset", "dense"]) == 0
     out = capsys.readouterr().out
     assert "1075650 configurations" in out and "chunks" in out and "estimate" in out and "MiB" in out
+
+
+@pytest.mark.parametrize("given,expected", [(None, "false"), ("true", "true")])
+def test_cli_turns_gpu_preallocation_off_unless_set(given, expected):
+    # Preallocation took 0.9 s of every GPU rerun (BENCHMARKS.md); a user's own setting is kept.
+    env = {k: v for k, v in os.environ.items() if k != "XLA_PYTHON_CLIENT_PREALLOCATE"}
+    if given is not None:
+        env["XLA_PYTHON_CLIENT_PREALLOCATE"] = given
+    code = ("import os; from mjxsweep.cli import _setup_jax; _setup_jax(None); "
+            "print(os.environ['XLA_PYTHON_CLIENT_PREALLOCATE'])")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=120, check=True)
+    assert out.stdout.strip().splitlines()[-1] == expected
