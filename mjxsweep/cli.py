@@ -272,7 +272,8 @@ def cmd_compare(args: argparse.Namespace) -> int:
 
 
 def _setup_jax(device: str | None) -> None:
-    """Process-wide JAX settings belong to the CLI: platform choice and the persistent compilation cache."""
+    """Process-wide JAX settings belong to the CLI: platform choice, GPU memory preallocation and the persistent
+    compilation cache (read when the backend starts, so this runs before the first JAX call)."""
     if device == "cpu":
         os.environ.setdefault("JAX_PLATFORMS", "cpu")
     # A GPU allocates on demand instead of reserving 75 % of its memory at the first transfer, which took 0.9 s on
