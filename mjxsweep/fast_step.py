@@ -66,33 +66,30 @@ def cho_solve_upper(u: jax.Array, b: jax.Array) -> jax.Array:
     return jnp.stack(x)
 
 
+def _static_index(idx, n: int) -> np.ndarray | None:
+    """`idx` as non-negative indices when it is a 1-D integer list/array known at trace time (a Tracer is neither)
+    with 1 to `MAX_STATIC_INDICES` entries in [-n, n); otherwise None (the library's gather then applies)."""
+    if not isinstance(idx, (list, np.ndarray)):
+        return None
+    a = np.asarray(idx)
+    if a.ndim != 1 or not 0 < a.size <= MAX_STATIC_INDICES or a.dtype.kind not in "iu" or (a < -n).any() \
+            or (a >= n).any():
+        return None
+    return np.where(a < 0, a + n, a)
+
+
 def static_take_rows(x: jax.Array, idx: np.ndarray) -> jax.Array | None:
     """x[idx] along axis 0 for a 1-D integer index array known at trace time, as static slices of the runs of
-    consecutive indices joined by one concatenate; None where that does not apply (large, empty or out of range)."""
-    idx = np.asarray(idx)
-    n = x.shape[0]
-    if idx.ndim != 1 or not 0 < idx.size <= MAX_STATIC_INDICES or idx.dtype.kind not in "iu" \
-            or (idx < -n).any() or (idx >= n).any():
+    consecutive indices joined by one concatenate; None where that does not apply (see `_static_index`)."""
+    idx = _static_index(idx, x.shape[0])
+    if idx is None:
         return None
-    idx = np.where(idx < 0, idx + n, idx)
     runs, start = [], 0
     for k in range(1, idx.size + 1):
         if k == idx.size or idx[k] != idx[k - 1] + 1:
             runs.append(x[int(idx[start]):int(idx[k - 1]) + 1])
             start = k
     return runs[0] if len(runs) == 1 else jnp.concatenate(runs, axis=0)
-
-
-def _static_index_arrays(item) -> list[np.ndarray] | None:
-    """The index arrays of `arr[item]` when item is one integer array or a tuple of equally long 1-D integer
-    arrays/lists, all known at trace time (leading axes, nothing else); otherwise None."""
-    parts = item if isinstance(item, tuple) else (item,)
-    if not parts or any(not isinstance(p, (list, np.ndarray)) for p in parts):  # a Tracer is neither
-        return None
-    arrays = [np.asarray(p) for p in parts]
-    if any(a.ndim != 1 or a.dtype.kind not in "iu" for a in arrays) or len({a.size for a in arrays}) != 1:
-        return None
-    return arrays
 
 
 def _small(a: jax.Array) -> bool:
@@ -166,7 +163,7 @@ def fast_step(unrolled_cholesky: bool = True, solver_iterations: int | None = No
 
 def _static_gather_patches() -> list[tuple[object, str, Callable]]:
     """Replacements for MJX's `scan._take` and for Tracer indexing (`x[idx]`), with static slices where
-    `static_take_rows` / `_static_index_arrays` apply and the library call everywhere else."""
+    `_static_index` applies and the library call everywhere else."""
     from jax._src.numpy import indexing  # Tracer.__getitem__ looks `indexing.rewriting_take` up at call time
     from mujoco.mjx._src import scan as mjx_scan
 
@@ -177,15 +174,16 @@ def _static_gather_patches() -> list[tuple[object, str, Callable]]:
             return library_take(obj, idx)
 
         def leaf(x):
-            taken = static_take_rows(x, idx) if x.shape[0] else None
+            taken = static_take_rows(x, idx)
             return library_take(x, idx) if taken is None else taken
 
         return jax.tree_util.tree_map(leaf, obj)
 
-    def rewriting_take(arr, idx, **kwargs):
-        arrays = None if kwargs else _static_index_arrays(idx)
-        if arrays is None or len(arrays) > np.ndim(arr) or arrays[0].size > MAX_STATIC_INDICES \
-                or any(((a < -d) | (a >= d)).any() for a, d in zip(arrays, np.shape(arr))):
+    def rewriting_take(arr, idx, **kwargs):  # arr[idx] with idx one index array or a tuple of them (leading axes)
+        parts = idx if isinstance(idx, tuple) else (idx,)
+        arrays = [_static_index(p, d) for p, d in zip(parts, np.shape(arr))]
+        if kwargs or not 0 < len(parts) <= np.ndim(arr) or any(a is None for a in arrays) \
+                or len({a.size for a in arrays}) != 1:
             return library_rewriting_take(arr, idx, **kwargs)
         return jnp.stack([arr[tuple(int(a[k]) for a in arrays)] for k in range(arrays[0].size)])
 
