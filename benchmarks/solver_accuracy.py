@@ -1,6 +1,7 @@
 """Solver settings vs a converged MuJoCo C solve on the leg drop (max |Δ hip height| over 2 s, in mm).
 
-Usage: python benchmarks/solver_accuracy.py   (MuJoCo C only; ~1 min on one core)
+Usage: python benchmarks/solver_accuracy.py   (MuJoCo C columns: a few seconds on one core; the last column runs
+MJX with the shipped model's setting on the default JAX device)
 """
 
 import math
@@ -12,11 +13,13 @@ from mjxsweep.config import make_config
 from mjxsweep.grid import on_steps, period_steps
 from mjxsweep.model import load_model
 from mjxsweep.native import native_rollout
+from mjxsweep.sweep import simulate_points
 
 POINTS = [(0.2, 0, 250, 0.25), (0.0, 25, 50, 0.5), (0.1, 35, 100, 0.5), (0.3, 30, 100, 0.25), (1.0, 0, 1000, 1.0)]
-SETTINGS = [("CG 2/4", mujoco.mjtSolver.mjSOL_CG, 2, 4), ("CG 4/8", mujoco.mjtSolver.mjSOL_CG, 4, 8),
-            ("CG 8/8", mujoco.mjtSolver.mjSOL_CG, 8, 8), ("Newton 1/4", mujoco.mjtSolver.mjSOL_NEWTON, 1, 4),
-            ("Newton 2/4", mujoco.mjtSolver.mjSOL_NEWTON, 2, 4), ("Newton 3/8", mujoco.mjtSolver.mjSOL_NEWTON, 3, 8)]
+NEWTON, CG = mujoco.mjtSolver.mjSOL_NEWTON, mujoco.mjtSolver.mjSOL_CG
+SETTINGS = [("CG 2/4", CG, 2, 4), ("CG 4/8", CG, 4, 8), ("CG 8/8", CG, 8, 8), ("Newton 1/4", NEWTON, 1, 4),
+            ("Newton 2/2", NEWTON, 2, 2), ("Newton 2/3", NEWTON, 2, 3), ("Newton 2/4", NEWTON, 2, 4),
+            ("Newton 3/8", NEWTON, 3, 8)]
 
 
 def heights(cfg, point, solver, iterations, ls_iterations):
@@ -32,11 +35,17 @@ def heights(cfg, point, solver, iterations, ls_iterations):
 
 def main():
     cfg = make_config({})
-    print("(λ, delay ms, Hz, duty)        " + "".join(f"{name:>12s}" for name, *_ in SETTINGS))
-    for p in POINTS:
-        ref = heights(cfg, p, mujoco.mjtSolver.mjSOL_NEWTON, 100, 50)
+    shipped = load_model().opt
+    mjx_name = f"MJX {'Newton' if shipped.solver == NEWTON else 'CG'} {shipped.iterations}/{shipped.ls_iterations}"
+    lam, delay, freq, duty = map(np.array, zip(*POINTS))
+    mjx_heights = simulate_points(cfg, lam, delay, freq, duty)  # the shipped model on MJX, float32
+    print("MuJoCo C (float64) with capped settings, and MJX with the shipped model's, against MuJoCo C Newton 100/50:")
+    print(f"{'(λ, delay ms, Hz, duty)':30s} " + "".join(f"{name:>12s}" for name, *_ in SETTINGS) + f"{mjx_name:>16s}")
+    for i, p in enumerate(POINTS):
+        ref = heights(cfg, p, NEWTON, 100, 50)
         errs = [1e3 * np.abs(heights(cfg, p, *s[1:]) - ref).max() for s in SETTINGS]
-        print(f"{str(p):30s} " + "".join(f"{e:12.3f}" for e in errs))
+        errs.append(1e3 * np.abs(mjx_heights[i] - ref).max())
+        print(f"{str(p):30s} " + "".join(f"{e:12.3f}" for e in errs[:-1]) + f"{errs[-1]:16.3f}")
 
 
 if __name__ == "__main__":

@@ -15,8 +15,11 @@ from mjxsweep.sweep import simulate_points
 # (λ, delay ms, frequency Hz, duty) — stable landings of different kinds, and one that fails slowly
 POINTS = [(1.0, 0, 1000, 1.0), (0.5, 20, 50, 0.5), (0.0, 10, 1000, 1.0), (0.3, 30, 100, 0.25), (0.0, 50, 1000, 1.0),
           (0.2, 0, 250, 0.25)]  # the last: a slow sag where a capped CG solver drifted by 9 mm
+# Checked against the converged solve only: MuJoCo C's own line search, capped at the model's 2 steps, is 0.25 mm off
+# here (benchmarks/solver_accuracy.py), so "the same settings" are not the same computation; MJX's is done in 2.
+CONVERGED_ONLY = [(0.1, 35, 100, 0.5)]
 TOL_SAME_M = 5e-5  # hip height, MJX float32 vs MuJoCo C float64, same solver settings (measured ≤ 0.005 mm)
-TOL_CONVERGED_M = 5e-5  # capped solver (2 Newton iterations) vs MuJoCo C converged (measured ≤ 0.005 mm)
+TOL_CONVERGED_M = 5e-5  # capped solver (Newton 2/2) vs MuJoCo C converged (measured ≤ 0.031 mm)
 
 
 @pytest.fixture(scope="module")
@@ -26,7 +29,7 @@ def config():
 
 @pytest.fixture(scope="module")
 def mjx_heights(config):
-    lam, delay, freq, duty = map(np.array, zip(*POINTS))
+    lam, delay, freq, duty = map(np.array, zip(*(POINTS + CONVERGED_ONLY)))
     return simulate_points(config, lam, delay, freq, duty)
 
 
@@ -49,11 +52,12 @@ def test_mjx_matches_mujoco_c_same_settings(config, mjx_heights, i):
     assert err < TOL_SAME_M, f"{POINTS[i]}: max |Δh| = {err * 1e3:.3f} mm"
 
 
-@pytest.mark.parametrize("i", range(len(POINTS)))
+@pytest.mark.parametrize("i", range(len(POINTS + CONVERGED_ONLY)))
 def test_capped_solver_matches_converged_mujoco_c(config, mjx_heights, i):
-    ref = c_heights(config, *POINTS[i], iterations=100)
+    point = (POINTS + CONVERGED_ONLY)[i]
+    ref = c_heights(config, *point, iterations=100)
     err = np.max(np.abs(mjx_heights[i] - ref))
-    assert err < TOL_CONVERGED_M, f"{POINTS[i]}: max |Δh| vs converged solver = {err * 1e3:.3f} mm"
+    assert err < TOL_CONVERGED_M, f"{point}: max |Δh| vs converged solver = {err * 1e3:.3f} mm"
 
 
 def test_model_mass_and_geometry():

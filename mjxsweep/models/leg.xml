@@ -4,10 +4,12 @@
      are applied by mjxsweep through qfrc_applied; the model itself has no actuators. -->
 <mujoco model="solo_leg">
   <compiler angle="radian" autolimits="true"/>
-  <!-- 1 ms step; Newton capped at 2 iterations / 4 line-search steps: within 0.01 mm of a converged solve on this
-       task, where CG with the same cap drifts by up to 9 mm in slow sagging landings (docs/physics.md); the cap
-       keeps the vmapped solver loop short. -->
-  <option timestep="0.001" iterations="2" ls_iterations="4" solver="Newton" cone="pyramidal"/>
+  <!-- 1 ms step; Newton capped at 2 iterations / 2 line-search steps: MJX stays within 0.031 mm of a converged
+       MuJoCo C solve on this task, where CG with a 2 / 4 cap drifts by up to 9 mm in slow sagging landings. MJX's
+       line search is done within 2 steps here (on the paper grid 3 and 4 steps give identical results, 2 moves 8
+       final heights by at most 1.8 µm); MuJoCo C's needs 3 for the same accuracy, and the native backend converges
+       anyway (docs/physics.md). The caps keep the vmapped solver short. -->
+  <option timestep="0.001" iterations="2" ls_iterations="2" solver="Newton" cone="pyramidal"/>
   <default>
     <geom contype="0" conaffinity="0" rgba="0.6 0.6 0.65 1"/>
   </default>
