@@ -33,13 +33,17 @@ VARIANTS = {  # name: (XLA_FLAGS, model edits, RunSpec edits)
     "condim1*": ("", {"condim": 1}, {}),
     "no-knee-limit*": ("", {"no_limit": True}, {}),
     "cg*": ("", {"solver": "CG"}, {}),
+    "line-search-4": ("", {"ls_iterations": 4}, {}),  # the model's cap before 2 (MJX: the same verdicts, docs/physics.md)
     "trims+cmdbuf*": (COMMAND_BUFFER, {"no_eulerdamp": True, "condim": 1, "no_limit": True}, {}),
     "cg+trims+cmdbuf*": (COMMAND_BUFFER, {"no_eulerdamp": True, "condim": 1, "no_limit": True, "solver": "CG"}, {}),
 }
 
 
-def edit_model(m, no_eulerdamp=False, condim=None, no_limit=False, solver=None):
+def edit_model(m, no_eulerdamp=False, condim=None, no_limit=False, solver=None, ls_iterations=None):
     import mujoco
+
+    if ls_iterations is not None:
+        m.opt.ls_iterations = ls_iterations
 
     if no_eulerdamp:
         m.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_EULERDAMP

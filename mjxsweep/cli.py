@@ -253,7 +253,8 @@ def cmd_bench(args: argparse.Namespace) -> int:
     batches = [int(b) for b in parse_spec("batch", args.batch)]
     native_batches = [int(b) for b in parse_spec("native_batch", args.native_batch)] if args.native_batch else []
     result = run_bench(batches, duration_s=args.duration, device=args.device, repeats=args.repeats,
-                       native_configs=args.native, native_batches=native_batches, pybullet_configs=args.pybullet)
+                       native_configs=args.native, native_batches=native_batches, pybullet_configs=args.pybullet,
+                       chunk=args.chunk)
     print(format_table(result))
     if args.json:
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)
@@ -343,6 +344,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--batch", default="1024,4725", help="batch sizes (comma list)")
     p.add_argument("--duration", type=float, default=2.0, help="simulated seconds per configuration")
     p.add_argument("--repeats", type=int, default=2, help="timed runs per batch (the best is reported)")
+    p.add_argument("--chunk", type=int, default=0, help="MJX rows per chunk (0: the sweep's automatic chunk for the "
+                   "device, at most the batch)")
     p.add_argument("--native", type=int, default=8, help="configurations for the serial MuJoCo C + Python baseline "
                    "(0: skip)")
     p.add_argument("--native-batch", default="", help="batch sizes for the threaded MuJoCo C sweep backend (CPU)")

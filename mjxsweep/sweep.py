@@ -33,7 +33,8 @@ REFERENCE_KEY = "verdict_reference_m"  # stored with the reference: the final he
 MAX_TRAJ_PER_CHUNK = 64  # static number of trajectory rows a chunk can return
 TRAJ_STRIDE = RunSpec.traj_stride  # kept trajectories are decimated to every 10th physics step
 CPU_MAX_CHUNK = 8192
-GPU_MAX_CHUNK = 262_144
+GPU_MAX_CHUNK = 65_536  # the fastest chunk measured on an H100: 9.8·10⁷ cfg-steps/s, 8.4·10⁷ at 262 144 and 524 288
+# (BENCHMARKS.md; MJX's com_pos gather costs 78 µs per step at 65 536 rows and 700 µs at 262 144)
 
 
 @dataclasses.dataclass(frozen=True)

@@ -101,3 +101,17 @@ def test_pybullet_baseline_is_the_same_landing():
     leg.close()
     mj = native_rollout(load_model(), **kw)["heights"]
     assert abs(pb[-1] - mj[-1]) < 5e-3 and pb.min() > 0.28
+
+
+def test_bench_runs_a_batch_in_chunks():
+    import jax
+
+    from mjxsweep.bench import bench_mjx, run_bench
+    from mjxsweep.config import ConfigError
+
+    row = bench_mjx(10, make_config({"duration_s": 0.1, "final_window_s": 0.05}), jax.devices("cpu")[0], repeats=1,
+                    chunk=4)
+    assert (row["batch"], row["chunk"], row["n_chunks"], row["n_steps"]) == (10, 4, 3, 100)
+    assert row["run_s"] > 0 and row["config_steps_per_s"] == pytest.approx(10 * 100 / row["run_s"])
+    with pytest.raises(ConfigError, match="chunk: -1 is out of range"):
+        run_bench([8], chunk=-1)
