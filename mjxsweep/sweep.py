@@ -411,7 +411,7 @@ def run_sweep(config: SweepConfig, *, device: str | None = None, backend: str = 
 
 
 # Measured configuration-steps per second (BENCHMARKS.md: 2-core CPU, one H100 at large batch), for --dry-run only.
-ESTIMATED_THROUGHPUT = {("cpu", "native"): 2.9e5, ("cpu", "mjx"): 1.75e5, ("gpu", "mjx"): 8.0e7}
+ESTIMATED_THROUGHPUT = {("cpu", "native"): 2.9e5, ("cpu", "mjx"): 2.6e5, ("gpu", "mjx"): 8.0e7}
 
 
 def dry_run_report(config: SweepConfig, *, device: str | None = None, backend: str = "auto",

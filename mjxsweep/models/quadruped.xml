@@ -11,7 +11,7 @@
      Each hip is tied to its knee by an equality hip = -knee/2 (foot under the hip, as in leg.xml). -->
 <mujoco model="solo8_quadruped">
   <compiler angle="radian" autolimits="true"/>
-  <!-- 1 ms step and CG as in leg.xml, but 10 iterations / 10 line-search steps instead of 2 / 4: with 2 / 4 the
+  <!-- 1 ms step as in leg.xml; CG with 10 iterations / 10 line-search steps instead of 2 / 4: with 2 / 4 the
        base height of the pitching landings (paper cases 4-7) is 9-190 mm off a converged MuJoCo C solve
        (100 iterations); with 10 / 10 at most 0.07 mm (docs/quadruped.md, quadruped_model.solver_check). -->
   <option timestep="0.001" iterations="10" ls_iterations="10" solver="CG" cone="pyramidal"/>
