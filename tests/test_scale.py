@@ -115,3 +115,16 @@ def test_bench_runs_a_batch_in_chunks():
     assert row["run_s"] > 0 and row["config_steps_per_s"] == pytest.approx(10 * 100 / row["run_s"])
     with pytest.raises(ConfigError, match="chunk: -1 is out of range"):
         run_bench([8], chunk=-1)
+
+
+def test_gpu_chunk_is_capped_by_the_fastest_size_and_by_free_memory():
+    from types import SimpleNamespace
+
+    from mjxsweep.sweep import GPU_MAX_CHUNK, auto_chunk_limit, bytes_per_config
+
+    gpu = lambda limit, used=0: SimpleNamespace(platform="gpu",
+                                                memory_stats=lambda: {"bytes_limit": limit, "bytes_in_use": used})
+    assert auto_chunk_limit(gpu(64 * 2**30), 2000) == GPU_MAX_CHUNK == 65_536  # a large card: the measured optimum
+    small = auto_chunk_limit(gpu(2**30, used=2**28), 2000)  # 768 MiB free: half of it over the bytes per config
+    assert small == int(0.5 * (2**30 - 2**28) // bytes_per_config(2000)) < GPU_MAX_CHUNK
+    assert auto_chunk_limit(SimpleNamespace(platform="gpu", memory_stats=lambda: None), 2000) == 16_384
