@@ -44,7 +44,6 @@ def edit_model(m, no_eulerdamp=False, condim=None, no_limit=False, solver=None, 
 
     if ls_iterations is not None:
         m.opt.ls_iterations = ls_iterations
-
     if no_eulerdamp:
         m.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_EULERDAMP
     if condim is not None:

@@ -410,8 +410,9 @@ def run_sweep(config: SweepConfig, *, device: str | None = None, backend: str = 
                        timings=timings, chunk_size=plan.chunks.chunk_size, backend=backend)
 
 
-# Measured configuration-steps per second (BENCHMARKS.md: 2-core CPU, one H100 at large batch), for --dry-run only.
-ESTIMATED_THROUGHPUT = {("cpu", "native"): 2.9e5, ("cpu", "mjx"): 2.6e5, ("gpu", "mjx"): 8.0e7}
+# Measured configuration-steps per second (BENCHMARKS.md: 2-core CPU; one H100 in 65 536-row chunks, before the
+# 2-step line search made the step faster still), for --dry-run only.
+ESTIMATED_THROUGHPUT = {("cpu", "native"): 2.9e5, ("cpu", "mjx"): 2.6e5, ("gpu", "mjx"): 9.8e7}
 
 
 def dry_run_report(config: SweepConfig, *, device: str | None = None, backend: str = "auto",
