@@ -18,6 +18,7 @@ POINTS = [(1.0, 0, 1000, 1.0), (0.5, 20, 50, 0.5), (0.0, 10, 1000, 1.0), (0.3, 3
 # Checked against the converged solve only: MuJoCo C's own line search, capped at the model's 2 steps, is 0.25 mm off
 # here (benchmarks/solver_accuracy.py), so "the same settings" are not the same computation; MJX's is done in 2.
 CONVERGED_ONLY = [(0.1, 35, 100, 0.5)]
+ALL_POINTS = POINTS + CONVERGED_ONLY  # the rollout's rows: POINTS first, so POINTS[i] is row i
 TOL_SAME_M = 5e-5  # hip height, MJX float32 vs MuJoCo C float64, same solver settings (measured ≤ 0.005 mm)
 TOL_CONVERGED_M = 5e-5  # capped solver (Newton 2/2) vs MuJoCo C converged (measured ≤ 0.031 mm)
 
@@ -29,7 +30,7 @@ def config():
 
 @pytest.fixture(scope="module")
 def mjx_heights(config):
-    lam, delay, freq, duty = map(np.array, zip(*(POINTS + CONVERGED_ONLY)))
+    lam, delay, freq, duty = map(np.array, zip(*ALL_POINTS))
     return simulate_points(config, lam, delay, freq, duty)
 
 
@@ -52,9 +53,9 @@ def test_mjx_matches_mujoco_c_same_settings(config, mjx_heights, i):
     assert err < TOL_SAME_M, f"{POINTS[i]}: max |Δh| = {err * 1e3:.3f} mm"
 
 
-@pytest.mark.parametrize("i", range(len(POINTS + CONVERGED_ONLY)))
+@pytest.mark.parametrize("i", range(len(ALL_POINTS)))
 def test_capped_solver_matches_converged_mujoco_c(config, mjx_heights, i):
-    point = (POINTS + CONVERGED_ONLY)[i]
+    point = ALL_POINTS[i]
     ref = c_heights(config, *point, iterations=100)
     err = np.max(np.abs(mjx_heights[i] - ref))
     assert err < TOL_CONVERGED_M, f"{point}: max |Δh| vs converged solver = {err * 1e3:.3f} mm"
