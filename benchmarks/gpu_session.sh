@@ -15,6 +15,7 @@ echo "== knobs (A/B, one process per variant)"
 KNOB_BATCHES=${KNOB_BATCHES:-4725,65536} timeout 120 python3 benchmarks/gpu_knobs.py ${KNOBS:-shipped line-search-4 static-gathers} 2>&1 | quiet | tee "$OUT/knobs.txt"
 echo "== paper grid, cold compile cache"; timeout 60 python3 -m mjxsweep sweep --out "$OUT/leg_gpu.h5" --force --quiet --no-plots 2>&1 | quiet | tee "$OUT/sweep_cold.txt"
 echo "== paper grid, warm persistent cache (new process)"; timeout 60 python3 -m mjxsweep sweep --out /tmp/leg_gpu2.h5 --force --quiet --no-plots 2>&1 | quiet | tee "$OUT/sweep_warm.txt"
+if [ -n "${NATIVE_H5:-}" ]; then echo "== GPU paper grid vs native MuJoCo C file $NATIVE_H5"; python3 benchmarks/compare_files.py "$NATIVE_H5" "$OUT/leg_gpu.h5" 2>&1 | tee "$OUT/compare_native.txt"; fi
 echo "== start-up phases, cold then rerun"; for i in 1 2; do timeout 40 python3 benchmarks/rerun_split.py 2>&1 | quiet; done | tee "$OUT/rerun_split.txt"
 echo "== dense preset"; timeout 80 python3 -m mjxsweep sweep --preset dense --out /tmp/dense.h5 --force --quiet --no-plots 2>&1 | quiet | tee "$OUT/dense.txt"
 echo "== bench"; timeout 60 python3 -m mjxsweep bench --batch ${BENCH_BATCHES:-4725,65536} --repeats 2 --native 4 --json "$OUT/bench_gpu.json" 2>&1 | quiet | tee "$OUT/bench.txt"
