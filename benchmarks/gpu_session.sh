@@ -5,7 +5,6 @@ set -u
 OUT=${OUT:-outputs/gpu}; mkdir -p "$OUT"
 export PYTHONUNBUFFERED=1 MJXSWEEP_CACHE_DIR=${MJXSWEEP_CACHE_DIR:-/tmp/mjxsweep-jax-cache}
 quiet() { grep -v -i "import warp\|mujoco_warp"; }
-ms() { python3 -m mjxsweep "$@" 2>&1 | quiet; }
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv | tee "$OUT/gpu.txt"
 python3 -c "import jax, mujoco; print('jax', jax.__version__, 'mujoco', mujoco.__version__, jax.devices())" 2>&1 | quiet | tee -a "$OUT/gpu.txt"
 echo "== 10^6 x 2 s: the sweep's automatic chunk, then the previous cap of 262144 rows"

@@ -28,9 +28,9 @@ def _random_params(config: SweepConfig, n: int, seed: int = 0):
 
 def bench_mjx(batch: int, config: SweepConfig, device: jax.Device, repeats: int = 2, chunk: int = 0) -> dict:
     """Compile one chunk program and run `batch` random configurations through it chunk by chunk, as a sweep does
-    (`chunk` rows each; 0: the sweep's automatic chunk for this device, at most `batch`; the last chunk is padded).
+    (`chunk` rows each, 0: the sweep's automatic chunk for this device; at most `batch`; the last chunk is padded).
     Returns timings and throughput (configuration-steps of the `batch` configurations per run second)."""
-    size = chunk or min(batch, auto_chunk_limit(device, config.n_steps))
+    size = min(batch, chunk or auto_chunk_limit(device, config.n_steps))
     n_chunks = -(-batch // size)
     with jax.default_device(device):
         sim = prepare(config, history_len=71 + 50 + 1, device=device)

@@ -20,8 +20,8 @@ library functions are restored on exit):
   `com_pos` alone took 0.70 ms of a 3.2 ms step. With `static_gathers`, index arrays of at most
   `MAX_STATIC_INDICES` entries that are known at trace time are written as static slices joined by a
   concatenate: the same values bit for bit, in a layout that keeps the batch axis first. Off by default: on a
-  CPU the rollout got 1.2x slower with it; on an H100, 1.05x faster at batch 262 144 but 1.06x slower at 4725,
-  with 2-4 s more compile (XLA's reductions replace the gather; BENCHMARKS.md).
+  CPU the rollout got 1.2x slower with it; on an H100, 1.05x faster at batch 262 144 but 5-7 % slower at 4725 and
+  at 65 536 (the sweep's GPU chunk), with 2-4 s more compile (XLA's reductions replace the gather; BENCHMARKS.md).
 """
 
 from __future__ import annotations

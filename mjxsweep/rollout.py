@@ -46,7 +46,7 @@ class RunSpec:
     unroll_line_search: bool = True  # fast_step: with masked_solver_loop, unroll MJX's line-search scan (GPU: 16 %
     # faster at batch 4725; CPU: 1.6x slower, so sweep.prepare turns it off there)
     static_gathers: bool = False  # fast_step: MJX's small trace-time gathers as static slices (CPU: 1.2x slower;
-    # H100: 1.05x faster at batch 262 144, 1.06x slower at 4725, 2-4 s more compile; so off everywhere)
+    # H100: 1.05x faster at batch 262 144 but 5-7 % slower at 4725 and 65 536, 2-4 s more compile; so off everywhere)
 
 
 class RunOutput(NamedTuple):
