@@ -1,138 +1,139 @@
-"""Benchmark: MJX sweep throughput at several batch sizes, and the MuJoCo C baseline, in ONE run on this device.
+"""Benchmarks through one harness: `measure` (warm-up, repeats, best and median) and `environment` (device,
+versions, time), used by `mjxsweep bench` and by every file in benchmarks/; results as JSON.
 
-Reported per row: compile time, run time (best of `repeats`), configuration-steps per second, bytes per config.
-MJX runs a batch the way a sweep does: in chunks of the sweep's automatic size for the device (or `chunk`).
+Rows of `run_bench`, all in ONE run on this device: the serial baselines (MuJoCo C + the plain-Python controller;
+PyBullet, the paper's engine, when installed), then the sweep engine's backends on random configurations, the
+way a sweep runs them (MJX in chunks of the sweep's automatic size, two in flight; MuJoCo C threaded).
 """
 
 from __future__ import annotations
 
+import dataclasses
+import datetime
 import math
+import statistics
 import time
+from collections.abc import Callable
 
 import jax
 import numpy as np
 
-from .config import ConfigError, SweepConfig, make_config
-from .model import load_model
-from .native import native_rollout
-from .sweep import auto_chunk_limit, describe_device, leg_params, pick_device, prepare, simulate_chunk
+from .config import ConfigError, SweepConfig
+from .grid import FlatGrid
+from .oracle import plain_rollout
+from .pybullet_leg import PyBulletLeg, available as pybullet_available
+from .robots import get_robot, robot_config
+from .storage import versions
+from .sweep import auto_chunk_limit, describe_devices, make_backend, make_plan, pick_devices, run_params
 
 
-def _random_params(config: SweepConfig, n: int, seed: int = 0):
-    rng = np.random.default_rng(seed)
-    period = rng.choice([1, 4, 10, 20, 50], n)
-    duty = rng.choice([0.25, 0.5, 1.0], n)
-    on = np.clip(np.maximum(1, np.floor(duty * period + 0.5)), 1, period)
-    return leg_params(config, rng.uniform(0, 1, n), rng.integers(0, 71, n), period, on)
-
-
-def bench_mjx(batch: int, config: SweepConfig, device: jax.Device, repeats: int = 2, chunk: int = 0) -> dict:
-    """Compile one chunk program and run `batch` random configurations through it chunk by chunk, as a sweep does
-    (`chunk` rows each, 0: the sweep's automatic chunk for this device; at most `batch`; the last chunk is padded).
-    Returns timings and throughput (configuration-steps of the `batch` configurations per run second)."""
-    size = min(batch, chunk or auto_chunk_limit(device, config.n_steps))
-    n_chunks = -(-batch // size)
-    with jax.default_device(device):
-        sim = prepare(config, history_len=71 + 50 + 1, device=device)
-        params = _random_params(config, n_chunks * size)
-        chunks = [jax.tree_util.tree_map(lambda x: x[i * size:(i + 1) * size], params) for i in range(n_chunks)]
+def measure(fn: Callable[[], object], *, warmup: int = 0, repeats: int = 1) -> dict[str, float]:
+    """Run `fn` `warmup` times untimed, then `repeats` times timed (wall clock, seconds)."""
+    for _ in range(warmup):
+        fn()
+    runs = []
+    for _ in range(repeats):
         t0 = time.perf_counter()
-        exe = simulate_chunk.lower(sim.model, sim.data0, chunks[0], sim.spec).compile()
+        fn()
+        runs.append(time.perf_counter() - t0)
+    return {"best_s": min(runs), "median_s": statistics.median(runs), "runs_s": runs}
+
+
+def environment(devices: list[jax.Device] | None = None) -> dict[str, object]:
+    """What a result was measured on: device, package versions, UTC time."""
+    return {"device": describe_devices(devices or jax.devices()), "versions": versions(),
+            "time": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")}
+
+
+def random_points(n: int, config: SweepConfig, seed: int = 0) -> FlatGrid:
+    """n random configurations of the paper's ranges (λ, delay 0–70 steps, periods 1–50 steps, duty)."""
+    rng = np.random.default_rng(seed)
+    period = rng.choice([1, 4, 10, 20, 50], n).astype(np.int32)
+    duty = rng.choice([0.25, 0.5, 1.0], n)
+    on = np.clip(np.maximum(1, np.floor(duty * period + 0.5)), 1, period).astype(np.int32)
+    full = lambda v: np.full(n, v, np.float32)
+    return FlatGrid(lam=rng.uniform(0, 1, n).astype(np.float32), delay_steps=rng.integers(0, 71, n).astype(np.int32),
+                    period_steps=period, on_steps=on, drop_height_m=np.full(n, config.drop_height_m[0]),
+                    k_total=full(config.k_total[0]))
+
+
+def bench_engine(batch: int, config: SweepConfig, backend: str, devices: list[jax.Device], repeats: int = 2,
+                 chunk: int = 0) -> dict:
+    """Compile the engine's chunk program (MJX) or build MuJoCo C, then run `batch` random configurations chunk by
+    chunk as a sweep does (MJX: `chunk` rows each, 0 = the automatic size, at most `batch`; two in flight)."""
+    robot = get_robot(config.robot)
+    size = min(batch, chunk or auto_chunk_limit(devices[0], config.n_steps, robot))
+    config = dataclasses.replace(config, chunk=size, settle_band_m=config.settle_band_m or 0.005)  # no reference rows
+    plan = make_plan(config, robot, devices, random_points(batch, config), dedupe=False)
+    with jax.default_device(devices[0]):
+        t0 = time.perf_counter()
+        be = make_backend(config, robot, plan, backend, devices)
         compile_s = time.perf_counter() - t0
-        runs = []
-        for _ in range(repeats):
-            t1 = time.perf_counter()
+        n = plan.chunks.n_chunks
+        rows = [np.minimum(np.arange(i * size, (i + 1) * size), batch - 1) if be.pads else np.arange(*plan.chunks.rows(i))
+                for i in range(n)]
+        chunks = [(run_params(config, pts), pts) for pts in map(plan.row_points, rows)]
+
+        def run():
             previous = None
-            for p in chunks:  # the next chunk is queued before the previous one is waited for: two in flight
-                out = exe(sim.model, sim.data0, p)
+            for p in chunks:  # the next chunk is queued before the previous one is waited for
+                out = be.run(*p)
                 jax.block_until_ready(previous)
                 previous = out
             jax.block_until_ready(previous)
-            runs.append(time.perf_counter() - t1)
-        mem = None
-        try:
-            mem = exe.memory_analysis()
-        except Exception:  # not every backend reports it
-            pass
-    run_s = min(runs)
-    temp = getattr(mem, "temp_size_in_bytes", None) if mem is not None else None
-    out_b = getattr(mem, "output_size_in_bytes", None) if mem is not None else None
-    per_cfg = None if temp is None else (temp + (out_b or 0)) / size
-    return {"backend": "mjx", "batch": batch, "chunk": size, "n_chunks": n_chunks, "n_steps": config.n_steps,
-            "compile_s": compile_s, "run_s": run_s, "config_steps_per_s": batch * config.n_steps / run_s,
-            "bytes_per_config": per_cfg}
+
+        timing = measure(run, repeats=repeats)
+    name = "mjx" if backend == "mjx" else f"native x{be.run.nthread}"
+    return {"backend": name, "robot": robot.name, "batch": batch, "chunk": size, "n_chunks": n,
+            "n_steps": config.n_steps, "compile_s": compile_s, "run_s": timing["best_s"],
+            "config_steps_per_s": batch * config.n_steps / timing["best_s"], "runs_s": timing["runs_s"]}
 
 
-def _serial_baseline(name: str, drop, config: SweepConfig, n_configs: int) -> dict:
-    """Time `drop(**run)` (one landing, plain-Python controller, one core) over `n_configs` landings: λ from 0 to 1,
+def bench_serial(name: str, drop: Callable, config: SweepConfig, n_configs: int) -> dict:
+    """`drop(**run)` (one landing, plain-Python controller, one core) over `n_configs` landings: λ from 0 to 1,
     a 20-step delay, a 4-step period, a 2-step window."""
-    t0 = time.perf_counter()
-    for i in range(n_configs):
-        drop(lam=i / max(n_configs - 1, 1), k_total=config.k_total, q_ref=math.radians(config.knee_rest_deg),
-             delay=20, period=4, on=2, torque_limit=config.torque_limit_nm, drop_height_m=config.drop_height_m,
-             n_steps=config.n_steps)
-    run_s = time.perf_counter() - t0
-    return {"backend": name, "batch": 1, "n_steps": config.n_steps, "compile_s": 0.0, "run_s": run_s / n_configs,
-            "config_steps_per_s": n_configs * config.n_steps / run_s, "bytes_per_config": None}
 
+    def run():
+        for i in range(n_configs):
+            drop(lam=i / max(n_configs - 1, 1), k_total=config.k_total[0], q_ref=math.radians(config.knee_rest_deg),
+                 delay=20, period=4, on=2, torque_limit=config.torque_limit_nm, drop_height_m=config.drop_height_m[0],
+                 n_steps=config.n_steps)
 
-def bench_native(config: SweepConfig, n_configs: int = 8) -> dict:
-    """MuJoCo C `mj_step` with the plain-Python controller, one core: the serial baseline."""
-    m = load_model(timestep_s=config.timestep_s)
-    return _serial_baseline("mujoco-c+python", lambda **run: native_rollout(m, **run), config, n_configs)
-
-
-def bench_pybullet(config: SweepConfig, n_configs: int = 4) -> dict:
-    """PyBullet (the paper's engine) with the same plain-Python controller, one core, the landings of
-    `bench_native`. Needs the optional `bench` extra."""
-    from .pybullet_leg import PyBulletLeg
-
-    leg = PyBulletLeg(config.timestep_s)
-    try:
-        return _serial_baseline("pybullet+python", leg.drop, config, n_configs)
-    finally:
-        leg.close()
-
-
-def bench_native_batched(batch: int, config: SweepConfig) -> dict:
-    """The 'native' sweep backend: MuJoCo C over the batch with threaded mujoco.rollout, one run."""
-    from .native import NativeBackend
-
-    backend = NativeBackend(config, history_len=71 + 50 + 1)
-    params = _random_params(config, batch)
-    t0 = time.perf_counter()
-    backend(params)
-    run_s = time.perf_counter() - t0
-    return {"backend": f"native x{backend.nthread}", "batch": batch, "n_steps": config.n_steps, "compile_s": 0.0,
-            "run_s": run_s, "config_steps_per_s": batch * config.n_steps / run_s, "bytes_per_config": None}
+    t = measure(run)
+    return {"backend": name, "robot": config.robot, "batch": 1, "n_steps": config.n_steps, "compile_s": 0.0,
+            "run_s": t["best_s"] / n_configs, "config_steps_per_s": n_configs * config.n_steps / t["best_s"]}
 
 
 def run_bench(batches: list[int], duration_s: float = 2.0, device: str | None = None, repeats: int = 2,
               native_configs: int = 8, native_batches: list[int] = (), pybullet_configs: int = 4,
-              chunk: int = 0) -> dict:
-    """All rows in one run: the serial baselines (MuJoCo C; PyBullet when installed), then the sweep backends
-    (MJX in chunks of `chunk` rows; 0: the sweep's automatic chunk)."""
-    from .pybullet_leg import available
-
+              chunk: int = 0, robot: str = "leg") -> dict:
+    """All rows in one run: the serial baselines, then the engine (MuJoCo C batches, then MJX batches)."""
     if chunk < 0:
         raise ConfigError(f"chunk: {chunk!r} is out of range; allowed: 0 (automatic) or a number of rows >= 1")
-    config = make_config({"duration_s": duration_s, "final_window_s": min(0.2, duration_s / 2)})
-    dev = pick_device(device)
-    rows = [bench_native(config, native_configs)] if native_configs else []
-    if pybullet_configs and available():
-        rows.append(bench_pybullet(config, pybullet_configs))
-    rows += [bench_native_batched(b, config) for b in native_batches]
-    rows += [bench_mjx(b, config, dev, repeats, chunk) for b in batches]
-    return {"device": describe_device(dev), "jax": jax.__version__, "duration_s": duration_s, "rows": rows}
+    config = robot_config({"duration_s": duration_s, "final_window_s": min(0.2, duration_s / 2)}, robot)
+    devs = pick_devices(device)
+    rob = get_robot(robot)
+    rows = []
+    if native_configs:
+        m = rob.load(timestep_s=config.timestep_s)
+        rows.append(bench_serial("mujoco-c+python", lambda **r: plain_rollout(rob, m, **r), config, native_configs))
+    if pybullet_configs and pybullet_available() and robot == "leg":
+        leg = PyBulletLeg(config.timestep_s)
+        try:
+            rows.append(bench_serial("pybullet+python", leg.drop, config, pybullet_configs))
+        finally:
+            leg.close()
+    cpu = pick_devices("cpu")
+    rows += [bench_engine(b, config, "native", cpu, repeats=1) for b in native_batches]
+    rows += [bench_engine(b, config, "mjx", devs, repeats, chunk) for b in batches]
+    return {**environment(devs), "jax": jax.__version__, "duration_s": duration_s, "rows": rows}
 
 
 def format_table(result: dict) -> str:
     lines = [f"device {result['device']}, jax {result['jax']}, {result['duration_s']:g} s per configuration",
-             f"{'backend':18s} {'batch':>8s} {'chunk':>14s} {'compile s':>10s} {'run s':>10s} {'cfg-steps/s':>12s} "
-             f"{'B/config':>10s}"]
+             f"{'backend':18s} {'batch':>8s} {'chunk':>14s} {'compile s':>10s} {'run s':>10s} {'cfg-steps/s':>12s}"]
     for r in result["rows"]:
-        bpc = "-" if r["bytes_per_config"] is None else f"{r['bytes_per_config']:.0f}"
         chunks = f"{r['n_chunks']} x {r['chunk']}" if "chunk" in r else "-"
         lines.append(f"{r['backend']:18s} {r['batch']:8d} {chunks:>14s} {r['compile_s']:10.2f} {r['run_s']:10.3f} "
-                     f"{r['config_steps_per_s']:12.3g} {bpc:>10s}")
+                     f"{r['config_steps_per_s']:12.3g}")
     return "\n".join(lines)

@@ -1,7 +1,8 @@
-"""Calibration of the knee spring rest angle q_d, the way the paper sizes its stiffness.
+"""Calibration of the knee spring rest angle q_d, the way the paper sizes its stiffness (MuJoCo C, plain loop).
 
-The λ = 1 leg dropped from 0.425 m should compress by about 10 % of its leg length at the lowest point
-and settle with a final hip height between 0.30 and 0.33 m. Runs on MuJoCo C (fast for single runs).
+The λ = 1 leg dropped from 0.425 m should compress by about 10 % of its leg length at the lowest point and settle
+with a final hip height between 0.30 and 0.33 m (`calibrate_rest_angle`). The quadruped's rest angle is chosen
+so that its λ = 1 knees stand at the calibrated leg's standing knee flexion (`calibrate_knee_rest`).
 """
 
 from __future__ import annotations
@@ -11,24 +12,27 @@ import math
 import numpy as np
 from scipy.optimize import brentq
 
-from .config import SweepConfig
-from .model import leg_layout, load_model
-from .native import native_rollout
+from .config import SweepConfig, make_config
+from .oracle import plain_rollout
+from .robots import get_robot, robot_config
 
 
 def drop_reference(knee_rest_deg: float, config: SweepConfig | None = None) -> dict[str, float]:
-    """Peak compression, lowest and final hip height of the λ = 1 leg for one rest angle."""
-    config = config or SweepConfig()
-    mj_model = load_model(config.model or None, timestep_s=config.timestep_s)
-    layout = leg_layout(mj_model)
-    out = native_rollout(mj_model, lam=1.0, k_total=config.k_total, q_ref=math.radians(knee_rest_deg), delay=0,
-                         period=1, on=1, torque_limit=config.torque_limit_nm, drop_height_m=config.drop_height_m,
-                         n_steps=config.n_steps, layout=layout)
+    """Peak compression, lowest and final height of the λ = 1 robot (default: the leg) for one rest angle."""
+    config = config or make_config()
+    robot = get_robot(config.robot)
+    mj_model = robot.load(config.model or None, timestep_s=config.timestep_s)
+    layout = robot.layout(mj_model)
+    out = plain_rollout(robot, mj_model, lam=1.0, k_total=config.scalar("k_total"),
+                        q_ref=math.radians(knee_rest_deg), delay=0, period=1, on=1,
+                        torque_limit=config.torque_limit_nm, drop_height_m=config.scalar("drop_height_m"),
+                        n_steps=config.n_steps, layout=layout)
     h = out["heights"]
     final_steps = int(round(config.final_window_s / config.timestep_s))
     low = float(h.min())
     return {"knee_rest_deg": knee_rest_deg, "lowest_height_m": low, "final_height_m": float(np.mean(h[-final_steps:])),
-            "peak_compression": 1.0 - (low - layout.foot_radius_m) / layout.leg_length_m}
+            "peak_compression": 1.0 - (low - layout.foot_radius_m) / layout.leg_length_m,
+            "standing_knee_deg": math.degrees(float(np.mean(out["qpos"][-final_steps:, list(layout.knee_qpos)])))}
 
 
 def calibrate_rest_angle(target_compression: float = 0.10, config: SweepConfig | None = None,
@@ -37,3 +41,15 @@ def calibrate_rest_angle(target_compression: float = 0.10, config: SweepConfig |
     f = lambda deg: drop_reference(deg, config)["peak_compression"] - target_compression
     deg = brentq(f, lo_deg, hi_deg, xtol=0.01)
     return drop_reference(round(deg, 2), config) | {"target_compression": target_compression}
+
+
+def calibrate_knee_rest(target_knee_deg: float | None = None, lo_deg: float = 15.0, hi_deg: float = 35.0) -> float:
+    """Rest angle (deg, to 0.01°) at which the λ = 1 quadruped, dropped low (0.35 m) and left 4 s, stands with its
+    knees at `target_knee_deg` (default: the standing knee flexion of the calibrated λ = 1 leg). Seconds on
+    MuJoCo C."""
+    if target_knee_deg is None:
+        leg = make_config()
+        target_knee_deg = drop_reference(leg.knee_rest_deg, leg)["standing_knee_deg"]
+    quad = robot_config({"drop_height_m": [0.35], "duration_s": 4.0, "final_window_s": 0.5}, "quadruped")
+    deg = brentq(lambda d: drop_reference(d, quad)["standing_knee_deg"] - target_knee_deg, lo_deg, hi_deg, xtol=0.005)
+    return round(deg, 2)

@@ -1,4 +1,5 @@
-"""Command line: `mjxsweep sweep | plot | calibrate | analyze`. Device flags and JAX settings live here only."""
+"""Command line: `mjxsweep sweep | quadruped | merge | plot | calibrate | bench | compare | analyze`. Device flags
+and process-wide JAX settings live here only."""
 
 from __future__ import annotations
 
@@ -9,22 +10,46 @@ import sys
 import warnings
 from pathlib import Path
 
-AXIS_FLAGS = {"lam": "--lam", "delay_ms": "--delay-ms", "freq_hz": "--freq-hz", "duty": "--duty"}
+import jax
+import numpy as np
+
+from . import analysis as an
+from .analysis_report import run_analysis, scalar_report
+from .bench import format_table, run_bench
+from .calibration import calibrate_rest_angle
+from .cases import format_case_table, load_cases, run_cases
+from .compare import compare_measured
+from .config import PRESETS, ConfigError, load_toml, parse_spec
+from .grid import flat_grid
+from .plots import analytic_overlay, plot_file
+from .robots import ROBOTS, ModelError, robot_config
+from .storage import StorageError, check_writable, merge_shards, read_results
+from .sweep import dry_run_report, sweep_to_file, viable_share
+
+AXIS_FLAGS = {"lam": "--lam", "delay_ms": "--delay-ms", "freq_hz": "--freq-hz", "duty": "--duty",
+              "drop_height_m": "--drop-height-m", "k_total": "--k-total"}
 
 
 def _add_sweep_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--model", choices=tuple(ROBOTS), default=None,
+                   help="the robot (default: the config file's `robot`, else the leg); its defaults (duration, rest "
+                        "angle, criteria) apply before --config and the flags")
     p.add_argument("--preset", choices=("paper", "dense"), default="paper",
                    help="named grid: the paper's 4725 configurations, or 'dense' (λ 0.01 × 1 ms × 15 rates × 10 duties "
                         "= 1 075 650); --config and flags override it")
     p.add_argument("--config", metavar="FILE.toml", help="TOML file with any config keys (lam, delay_ms, freq_hz, duty, "
-                   "duration_s, ...); flags override it")
+                   "duration_s, robot, ...); flags override it")
     p.add_argument("--lam", metavar="SPEC", help="passive ratio λ in [0, 1]: a list 0,0.5,1 or start:stop:step "
                    "(default 0:1:0.05)")
     p.add_argument("--delay-ms", metavar="SPEC", help="sensorimotor delay in ms (default 0:70:5)")
     p.add_argument("--freq-hz", metavar="SPEC", help="control frequency in Hz, at most the physics rate "
                    "(default 20,50,100,250,1000)")
     p.add_argument("--duty", metavar="SPEC", help="duty cycle as a fraction in (0, 1] (default 0.25,0.5,1)")
-    p.add_argument("--duration", type=float, metavar="S", help="simulated time after release in s (default 2)")
+    p.add_argument("--drop-height-m", metavar="SPEC", help="height at release in m (leg 0.425, quadruped 1.0); "
+                   "several values add a grid dimension")
+    p.add_argument("--k-total", metavar="SPEC", help="total knee stiffness per knee in Nm/rad (default 1.6717); "
+                   "several values add a grid dimension")
+    p.add_argument("--duration", type=float, metavar="S", help="simulated time after release in s (leg 2, quadruped 10)")
     p.add_argument("--chunk", type=int, metavar="N", help="configurations per device call (default: automatic)")
     p.add_argument("--device", choices=("cpu", "gpu"), help="JAX device (default: the GPU when JAX sees one)")
     p.add_argument("--backend", choices=("auto", "mjx", "native"), default="auto",
@@ -33,8 +58,6 @@ def _add_sweep_args(p: argparse.ArgumentParser) -> None:
 
 
 def _config_from_args(args: argparse.Namespace):
-    from .config import PRESETS, load_toml, make_config, parse_spec
-
     overrides = dict(PRESETS[args.preset])
     overrides.update(load_toml(args.config) if args.config else {})
     for key in AXIS_FLAGS:
@@ -45,14 +68,10 @@ def _config_from_args(args: argparse.Namespace):
         overrides["duration_s"] = args.duration
     if args.chunk is not None:
         overrides["chunk"] = args.chunk
-    return make_config(overrides)
+    return robot_config(overrides, args.model)
 
 
 def _summary(result: dict) -> str:
-    import numpy as np
-
-    from .sweep import viable_share
-
     cfg = result["config"]
     t = result["timings"]
     n_run = result.get("n_run", cfg.n_configs)
@@ -82,25 +101,13 @@ def _summary(result: dict) -> str:
 
 
 def cmd_sweep(args: argparse.Namespace) -> int:
-    if args.model == "quadruped":
-        return _sweep_quadruped(args)
-    if args.drop_height_m is not None or args.k_total is not None:
-        raise ValueError("--drop-height-m/--k-total axes: only with --model quadruped (set drop_height_m or k_total "
-                         "for the leg in a --config file)")
-    args.out = args.out or "outputs/leg_sweep.h5"
     config = _config_from_args(args)
-    from .grid import flat_grid
-
+    args.out = args.out or f"outputs/{config.robot}_sweep.h5"
     flat_grid(config)  # rounding warnings (delays, periods) now, before anything compiles
-    from .storage import check_writable
-
     shard = _parse_shard(args.shard)
     if not args.dry_run:
         check_writable(Path(args.out), force=args.force or args.resume)  # before any compile
     _setup_jax(args.device)
-    from .plots import plot_file
-    from .sweep import dry_run_report, sweep_to_file
-
     if args.dry_run:
         print(dry_run_report(config, device=args.device, backend=args.backend, n_devices=args.n_devices, shard=shard,
                              dedupe=not args.no_dedupe))
@@ -115,60 +122,11 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     return 0
 
 
-def _sweep_quadruped(args: argparse.Namespace) -> int:
-    """`mjxsweep sweep --model quadruped`: drop height × λ × delay × frequency × duty × K_total on the quadruped."""
-    import numpy as np
-
-    from .config import parse_spec
-
-    flags = {"drop_height_m": args.drop_height_m, "lam": args.lam, "delay_ms": args.delay_ms,
-             "freq_hz": args.freq_hz, "duty": args.duty, "k_total": args.k_total}
-    unsupported = [f for f in ("config", "shard", "resume") if getattr(args, f)] + (["preset"] if args.preset != "paper" else [])
-    if unsupported:
-        raise ValueError(f"--{unsupported[0]}: not supported with --model quadruped (give the axes as flags)")
-    axes = {k: parse_spec(k, v) for k, v in flags.items() if v is not None}
-    out = Path(args.out or "outputs/quadruped_sweep.h5")
-    from .storage import check_writable
-
-    check_writable(out, force=args.force)
-    from .quadruped import normalize_axes, sweep_quadruped, write_quadruped_sweep
-    from .quadruped_cases import load_cases
-
-    settings = load_cases().settings
-    duration = args.duration if args.duration is not None else settings.duration_s
-    shape = [len(v) for v in normalize_axes(axes, settings).values()]  # validates before any compile
-    if args.dry_run:
-        print(f"quadruped grid {' x '.join(map(str, shape))} = {int(np.prod(shape))} configurations, {duration:g} s")
-        return 0
-    _setup_jax(args.device)
-    timings: dict = {}
-    metrics = sweep_quadruped(axes, duration, chunk=args.chunk or 0, device=args.device, progress=not args.quiet,
-                              timings=timings)
-    path = write_quadruped_sweep(out, axes, metrics, duration_s=duration, attrs={"timings": timings,
-                                                                             "device": timings.get("device", "")})
-    n = int(np.prod(shape))
-    print(f"quadruped   drop_height_m x lam x delay_ms x freq_hz x duty x k_total = {' x '.join(map(str, shape))} "
-          f"= {n} configurations, {duration:g} s each")
-    print(f"device      {timings.get('device')}, chunk {timings.get('chunk_size')} x {timings.get('n_chunks')}")
-    print(f"run         {timings.get('run_s', 0):.2f} s (first chunk {timings.get('first_chunk_s', 0):.2f} s, "
-          f"compiled: {timings.get('compiled')})")
-    print(f"viable      {np.mean(metrics['viable']):.1%} of configurations")
-    print(f"output      {path}")
-    return 0
-
-
 def cmd_quadruped(args: argparse.Namespace) -> int:
-    from .storage import check_writable
-
     check_writable(Path(args.out), force=True)
-    if args.cases:
-        from .quadruped_cases import load_cases
-
-        load_cases(args.cases)  # validate the case file before anything compiles
+    case_file = load_cases(args.cases)  # validated before anything compiles
     _setup_jax(args.device)
-    from .quadruped import format_case_table, run_cases
-
-    result = run_cases(args.cases, args.out, images=not args.no_images, device=args.device)
+    result = run_cases(case_file, args.out, images=not args.no_images, device=args.device)
     print(format_case_table(result))
     if result.get("images_note"):
         print(result["images_note"])
@@ -186,22 +144,15 @@ def _parse_shard(text: str | None) -> tuple[int, int] | None:
 
 
 def cmd_merge(args: argparse.Namespace) -> int:
-    from .storage import merge_shards
-
     path = merge_shards(args.shards, args.out, force=args.force)
     print(f"merged {len(args.shards)} shards into {path}")
     if not args.no_plots:
-        from .plots import plot_file
-
         for p in plot_file(path):
             print(f"figure      {p}")
     return 0
 
 
 def cmd_plot(args: argparse.Namespace) -> int:
-    from .plots import analytic_overlay, plot_file
-    from .storage import read_results
-
     for p in plot_file(args.file, args.out_dir, overlay=not args.no_overlay):
         print(p)
     if not args.no_overlay:
@@ -213,18 +164,12 @@ def cmd_plot(args: argparse.Namespace) -> int:
 
 
 def cmd_calibrate(args: argparse.Namespace) -> int:
-    from .calibration import calibrate_rest_angle
-
     res = calibrate_rest_angle(target_compression=args.target)
     print(json.dumps(res, indent=2))
     return 0
 
 
 def cmd_analyze(args: argparse.Namespace) -> int:
-    from . import analysis as an
-    from .analysis_report import run_analysis, scalar_report
-    from .config import parse_spec
-
     base = an.PendulumParams.paper(length_m=args.length)
     params = an.PendulumParams(inertia=args.inertia if args.inertia is not None else base.inertia,
                                damping=args.damping, k_total=args.k_total,
@@ -245,16 +190,13 @@ def cmd_analyze(args: argparse.Namespace) -> int:
 
 
 def cmd_bench(args: argparse.Namespace) -> int:
-    from .config import parse_spec
-
     _setup_jax(args.device)
-    from .bench import format_table, run_bench
 
     batches = [int(b) for b in parse_spec("batch", args.batch)]
     native_batches = [int(b) for b in parse_spec("native_batch", args.native_batch)] if args.native_batch else []
     result = run_bench(batches, duration_s=args.duration, device=args.device, repeats=args.repeats,
                        native_configs=args.native, native_batches=native_batches, pybullet_configs=args.pybullet,
-                       chunk=args.chunk)
+                       chunk=args.chunk, robot=args.model)
     print(format_table(result))
     if args.json:
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)
@@ -263,8 +205,6 @@ def cmd_bench(args: argparse.Namespace) -> int:
 
 
 def cmd_compare(args: argparse.Namespace) -> int:
-    from .compare import compare_measured
-
     offset = args.offset if args.offset == "auto" else float(args.offset)
     res = compare_measured(args.measured, {"lam": args.lam, "freq_hz": args.freq_hz, "delay_ms": args.delay_ms,
                                            "duty": args.duty}, offset=offset, plot_path=args.plot)
@@ -275,13 +215,12 @@ def cmd_compare(args: argparse.Namespace) -> int:
 def _setup_jax(device: str | None) -> None:
     """Process-wide JAX settings belong to the CLI: platform choice, GPU memory preallocation and the persistent
     compilation cache (read when the backend starts, so this runs before the first JAX call)."""
-    if device == "cpu":
-        os.environ.setdefault("JAX_PLATFORMS", "cpu")
+    if device == "cpu" and "JAX_PLATFORMS" not in os.environ:
+        jax.config.update("jax_platforms", "cpu")
     # A GPU allocates on demand instead of reserving 75 % of its memory at the first transfer, which took 0.9 s on
     # an H100 (a paper-grid rerun's compile 2.35 -> 1.46 s; run times unchanged; BENCHMARKS.md). The allocator's
     # limit, which the chunk size is planned from, stays the same. An explicit setting wins.
-    os.environ.setdefault("XLA_PYTHON_CLIENT_PREALLOCATE", "false")
-    import jax
+    os.environ.setdefault("XLA_PYTHON_CLIENT_PREALLOCATE", "false")  # read when the GPU client starts
 
     cache = os.environ.get("MJXSWEEP_CACHE_DIR", str(Path.home() / ".cache" / "mjxsweep" / "jax"))
     if cache and cache.lower() != "off":
@@ -295,16 +234,10 @@ def _setup_jax(device: str | None) -> None:
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="mjxsweep", description="Drop-landing sweeps of hybrid-compliant legs on MuJoCo MJX.")
     sub = parser.add_subparsers(dest="command", required=True)
-    p = sub.add_parser("sweep", help="run the λ × delay × frequency × duty grid of the single leg",
+    p = sub.add_parser("sweep", help="run the λ × delay × frequency × duty (× drop height × K_total) grid of a robot",
                        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     _add_sweep_args(p)
-    p.add_argument("--model", choices=("leg", "quadruped"), default="leg",
-                   help="the single leg (default) or the quadruped (axes: --drop-height-m, --lam, --delay-ms, "
-                        "--freq-hz, --duty, --k-total)")
-    p.add_argument("--drop-height-m", metavar="SPEC", help="quadruped only: drop heights of the base in m")
-    p.add_argument("--k-total", metavar="SPEC", help="quadruped only: total knee stiffness per knee in Nm/rad")
-    p.add_argument("--out", default=None, help="HDF5 output path (default outputs/leg_sweep.h5, or "
-                   "outputs/quadruped_sweep.h5 with --model quadruped)")
+    p.add_argument("--out", default=None, help="HDF5 output path (default outputs/ROBOT_sweep.h5)")
     p.add_argument("--resume", action="store_true", help="continue an interrupted sweep from OUT.partial")
     p.add_argument("--force", action="store_true", help="overwrite an existing output file")
     p.add_argument("--no-plots", action="store_true", help="skip the figures")
@@ -352,6 +285,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--pybullet", type=int, default=4, help="configurations for the serial PyBullet + Python baseline "
                    "(0: skip; skipped when pybullet is not installed: pip install -e '.[bench]')")
     p.add_argument("--device", choices=("cpu", "gpu"), help="JAX device (default: the GPU when JAX sees one)")
+    p.add_argument("--model", choices=tuple(ROBOTS), default="leg", help="the robot")
     p.add_argument("--json", metavar="PATH", help="also write the results as JSON")
     p.set_defaults(func=cmd_bench)
     p = sub.add_parser("compare", help="sim-to-real: compare a measured hip trajectory (CSV) with its simulation",
@@ -390,10 +324,6 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from .config import ConfigError
-    from .model import ModelError
-    from .storage import StorageError
-
     args = build_parser().parse_args(argv)
     warnings.simplefilter("default")
     warnings.formatwarning = lambda msg, cat, *a, **k: f"warning: {msg}\n"

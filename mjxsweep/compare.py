@@ -17,10 +17,15 @@ from typing import Any
 
 import numpy as np
 
-from .config import FIELDS, ConfigError, SweepConfig, make_config, unknown_key_error
-from .grid import delay_steps, on_steps, period_steps
-from .model import leg_layout, load_model
-from .native import native_rollout
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+
+from .config import FIELDS, ConfigError, SweepConfig, make_config, unknown_key_error  # noqa: E402
+from .grid import delay_steps, on_steps, period_steps  # noqa: E402
+from .oracle import plain_rollout  # noqa: E402
+from .robots import get_robot  # noqa: E402
 
 CONFIG_KEYS = ("lam", "freq_hz", "delay_ms", "duty")
 
@@ -68,14 +73,15 @@ def simulate_configuration(config: SweepConfig, lam: float, freq_hz: float, dela
                            duration_s: float) -> tuple[np.ndarray, np.ndarray, float]:
     """Hip heights (m) of one configuration on MuJoCo C, at t_j = (j+1)·dt; and the leg length (m)."""
     dt = config.timestep_s
-    m = load_model(config.model or None, timestep_s=dt)
-    layout = leg_layout(m)
+    robot = get_robot(config.robot)
+    m = robot.load(config.model or None, timestep_s=dt)
+    layout = robot.layout(m)
     per = int(period_steps(np.array([freq_hz]), dt)[0])
-    out = native_rollout(m, lam=lam, k_total=config.k_total, q_ref=math.radians(config.knee_rest_deg),
-                         delay=int(delay_steps(np.array([delay_ms * 1e-3]), dt)[0]), period=per,
-                         on=int(on_steps(np.array([per]), np.array([duty]), config.min_on_ms * 1e-3, dt)[0]),
-                         torque_limit=config.torque_limit_nm, drop_height_m=config.drop_height_m,
-                         n_steps=int(math.ceil(duration_s / dt)))
+    out = plain_rollout(robot, m, lam=lam, k_total=config.scalar("k_total"), q_ref=math.radians(config.knee_rest_deg),
+                        delay=int(delay_steps(np.array([delay_ms * 1e-3]), dt)[0]), period=per,
+                        on=int(on_steps(np.array([per]), np.array([duty]), config.min_on_ms * 1e-3, dt)[0]),
+                        torque_limit=config.torque_limit_nm, drop_height_m=config.scalar("drop_height_m"),
+                        n_steps=int(math.ceil(duration_s / dt)), layout=layout)
     t = dt * np.arange(1, out["heights"].size + 1)
     return t, out["heights"], layout.leg_length_m
 
@@ -117,11 +123,6 @@ def compare_measured(path: str | Path, overrides: dict[str, Any] | None = None, 
     result = {**e_sim2real(t, h, t_sim, h_sim, leg, shift), "offset_s": shift, "leg_length_m": leg,
               **{k: float(values[k]) for k in CONFIG_KEYS}}
     if plot_path is not None:
-        import matplotlib
-
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-
         fig, ax = plt.subplots(figsize=(7, 4), constrained_layout=True)
         ax.plot(t_sim, h_sim, "k-", lw=1.5, label="simulation (MuJoCo C)")
         ax.plot(t + shift, h, ".", ms=2.5, color="tab:red", label=f"measured (shifted {shift * 1e3:+.0f} ms)")

@@ -42,20 +42,38 @@ class SweepConfig:
     duration_s: float = 2.0  # simulated time after release
     timestep_s: float = 0.001  # physics step; delays and control periods are rounded to whole steps
     min_on_ms: float = 1.0  # shortest motor window: a = max(min_on, duty / f)
-    k_total: float = K_TOTAL_PAPER  # Nm/rad, passive + active knee stiffness
+    k_total: tuple[float, ...] = (K_TOTAL_PAPER,)  # Nm/rad per knee, passive + active stiffness (an axis)
     knee_rest_deg: float = 20.46  # spring rest angle q_d (knee flexion), calibrated by `mjxsweep calibrate`
-    drop_height_m: float = 0.425  # hip height at release
+    drop_height_m: tuple[float, ...] = (0.425,)  # height of the robot's height signal at release (an axis)
     torque_limit_nm: float = 2.7  # motor torque bound at the joint (Solo: 9:1 belt, 0.025 Nm/A, 12 A)
     settle_band: float = 0.02  # half-width of the settling band, fraction of (drop height - reference final height)
+    settle_band_m: float = 0.0  # absolute half-width of the settling band (m); 0: settle_band, relative to the λ = 1
+    # reference run (a reference pre-pass is simulated only when this is 0)
     max_settling_s: float = 0.7  # viable only if settled by then
-    min_final_height_m: float = 0.3  # viable only if the final hip height is at least this
-    final_window_s: float = 0.2  # the final hip height is the mean over this last window
+    min_final_height_m: float = 0.3  # viable only if the final height is at least this
+    final_window_s: float = 0.2  # the final height is the mean over this last window
+    max_final_tilt_deg: float = 10.0  # robots with a free base: |pitch|, |roll| over the final window at most this
+    knee_limit_margin_deg: float = 2.0  # robots that check it: a knee this close to its range limit at the end = folded
+    base_contact_clearance_m: float = 0.0  # robots with a base: its lowest corner at or below this = base contact
     chunk: int = 0  # configurations per device call; 0 = automatic
-    model: str = ""  # MJCF path; "" = the shipped leg
+    robot: str = "leg"  # a registered robot (mjxsweep.robots.ROBOTS)
+    model: str = ""  # MJCF path; "" = the robot's shipped model
 
     @property
-    def grid_shape(self) -> tuple[int, int, int, int]:
-        return (len(self.lam), len(self.delay_ms), len(self.freq_hz), len(self.duty))
+    def dims(self) -> tuple[str, ...]:
+        """The grid's axes in order: lam, delay_ms, freq_hz, duty, then drop_height_m and k_total when swept."""
+        return AXES + tuple(a for a in EXTRA_AXES if len(getattr(self, a)) > 1)
+
+    @property
+    def grid_shape(self) -> tuple[int, ...]:
+        return tuple(len(getattr(self, a)) for a in self.dims)
+
+    def scalar(self, name: str) -> float:
+        """The one value of an axis that a command needs as a single number (e.g. drop_height_m for calibrate)."""
+        values = getattr(self, name)
+        if len(values) != 1:
+            raise ConfigError(f"{name}: this needs one value, got {len(values)} ({list(values)})")
+        return values[0]
 
     @property
     def n_configs(self) -> int:
@@ -70,6 +88,7 @@ class SweepConfig:
 
 
 AXES = ("lam", "delay_ms", "freq_hz", "duty")
+EXTRA_AXES = ("drop_height_m", "k_total")  # axes that become grid dimensions only when given more than one value
 
 # Named grids. 'dense': λ step 0.01 × delay 1 ms × 15 frequencies 20–1000 Hz (roughly log-spaced, each a whole
 # number of 1 ms steps) × duty 10–100 % = 101 × 71 × 15 × 10 = 1 075 650 configurations.
@@ -111,17 +130,21 @@ def validate(config: SweepConfig) -> SweepConfig:
     _check_axis("freq_hz", config.freq_hz, 0.0, 1.0 / dt, lo_open=True,
                 allowed=f"0 < freq_hz <= {1.0 / dt:g} Hz (the physics rate, 1/timestep_s)")
     _check_axis("duty", config.duty, 0.0, 1.0, lo_open=True, allowed="0 < duty <= 1 (a fraction, 0.25 not 25)")
+    _check_axis("drop_height_m", config.drop_height_m, 0.05, 10.0, allowed="0.05 .. 10 m")
+    _check_axis("k_total", config.k_total, 0.0, 1e4, allowed="0 .. 1e4 Nm/rad")
     scalars = {
         "duration_s": (0.1, 600.0, "0.1 .. 600 s"),
         "min_on_ms": (0.0, 1000.0, "0 .. 1000 ms"),
-        "k_total": (0.0, 1e4, "0 .. 1e4 Nm/rad"),
         "knee_rest_deg": (0.0, 140.0, "0 .. 140 degrees of knee flexion"),
-        "drop_height_m": (0.05, 10.0, "0.05 .. 10 m"),
         "torque_limit_nm": (0.0, 1e4, "0 .. 1e4 Nm (use a large value for no bound)"),
         "settle_band": (0.0, 1.0, "0 < settle_band <= 1"),
+        "settle_band_m": (0.0, 1.0, "0 (relative band) or 0 < settle_band_m <= 1 m"),
         "max_settling_s": (0.0, 600.0, "0 .. 600 s"),
         "min_final_height_m": (-10.0, 10.0, "-10 .. 10 m"),
         "final_window_s": (0.0, 600.0, "0 < final_window_s < duration_s"),
+        "max_final_tilt_deg": (0.0, 180.0, "0 .. 180 degrees"),
+        "knee_limit_margin_deg": (0.0, 90.0, "0 .. 90 degrees"),
+        "base_contact_clearance_m": (-1.0, 1.0, "-1 .. 1 m"),
     }
     for name, (lo, hi, allowed) in scalars.items():
         v = getattr(config, name)
@@ -135,6 +158,8 @@ def validate(config: SweepConfig) -> SweepConfig:
         raise _range_error("delay_ms", max(config.delay_ms), f"delays shorter than duration_s ({config.duration_s} s)")
     if not (isinstance(config.chunk, int) and 0 <= config.chunk <= 10**8):
         raise _range_error("chunk", config.chunk, "0 (automatic) or 1 .. 1e8 configurations")
+    if not (isinstance(config.robot, str) and config.robot):
+        raise ConfigError(f"robot: {config.robot!r} is not a robot name")
     if config.model and not Path(config.model).is_file():
         raise ConfigError(f"model: file {config.model!r} does not exist")
     return config
@@ -143,7 +168,7 @@ def validate(config: SweepConfig) -> SweepConfig:
 def _coerce(name: str, value: Any) -> Any:
     """Convert a TOML/CLI value to the field's type, or raise a ConfigError naming the field."""
     default = FIELDS[name].default
-    if name in AXES:
+    if name in AXES or name in EXTRA_AXES:
         seq = value if isinstance(value, (list, tuple)) else [value]
         try:
             return tuple(float(v) for v in seq)

@@ -1,42 +1,53 @@
 """Trace-time substitutions that make MJX's step cheap for tiny models; the physics is unchanged.
 
-`fast_step()` wraps the tracing of one `mjx.step` (the substitutions are baked into the traced program, and the
-library functions are restored on exit):
+Inside `fast_step(options)`, and only in the context (thread or task) that entered it, the calls that MJX's
+solver and smooth modules make through their module-global name `jax` are redirected:
 
 - Cholesky. MJX factors the mass matrix and the Newton Hessian with `jax.scipy.linalg.cho_factor` / `cho_solve`.
-  On a GPU these become batched cuSOLVER `potrf` and cuBLAS `trsm` calls, which for the leg's 3×3 matrices cost
-  more than the rest of the step (≈ 110 µs per factorisation at batch 65 536 on an H100, measured with
-  `benchmarks/gpu_knobs.py --profile`). Here matrices up to `MAX_UNROLLED` rows are factored by the same algorithm
-  written out entry by entry, which XLA fuses; larger ones keep the library call. Float32 either way; only the
-  rounding order differs (tests/test_physics.py checks MJX against MuJoCo C with it).
-- Solver loops (optional). MJX runs the constraint solver in a `lax.while_loop`, whose condition the GPU copies
-  to the host after every iteration, and each line search in a `lax.scan` of `opt.ls_iterations` masked steps.
-  With `solver_iterations` set (and at most `MAX_MASKED_ITERATIONS`), the first becomes a fixed sequence of that
-  many masked iterations (MJX's condition stops at `opt.iterations` anyway) and the second is unrolled: the same results, one straight-line program
-  that XLA fuses into fewer kernels, and no host round trip.
-- Static gathers (optional). MJX picks rows of small per-body arrays with index arrays fixed by the model
-  (`scan._take`, and `x[[..], [..]]` such as the inertia's upper triangle in `com_pos`). Vmapped, each becomes an
-  XLA gather whose output puts the index axis before the batch axis; at batch 262 144 on an H100 the one in
-  `com_pos` alone took 0.70 ms of a 3.2 ms step. With `static_gathers`, index arrays of at most
-  `MAX_STATIC_INDICES` entries that are known at trace time are written as static slices joined by a
-  concatenate: the same values bit for bit, in a layout that keeps the batch axis first. Off by default: on a
-  CPU the rollout got 1.2x slower with it; on an H100, 1.05x faster at batch 262 144 but 5-7 % slower at 4725 and
-  at 65 536 (the sweep's GPU chunk), with 2-4 s more compile (XLA's reductions replace the gather; BENCHMARKS.md).
+  On a GPU these become batched cuSOLVER `potrf` and cuBLAS `trsm` calls, which for 3×3 matrices cost more than
+  the rest of the step (BENCHMARKS.md). Matrices up to `MAX_UNROLLED` rows are factored by the same algorithm
+  written out entry by entry, which XLA fuses; larger ones keep the library call.
+- Solver loops (with `solver_iterations`, at most `MAX_MASKED_ITERATIONS`). The solver's `lax.while_loop`, whose
+  condition a GPU copies to the host every iteration, becomes that many masked iterations (MJX's condition stops
+  at `opt.iterations` anyway), and the line search's `lax.scan` is unrolled: the same results, one straight-line
+  program and no host round trip.
+
+How it is scoped: while any `fast_step` is active, MJX's two modules see a stand-in for `jax` whose
+substituted functions consult a `ContextVar`; everywhere else (user code, other threads, MJX traced outside the
+context) the library functions run, and the stand-in is removed when the last `fast_step` exits. It is gated on
+the MJX versions it was validated with (`VALIDATED_MJX`): on any other version, or if MJX's modules no longer
+call through `jax`, the step is plain MJX and one warning says so. tests/test_fast_step.py proves the effect: the
+lowered fast step has no while loop and no Cholesky library call, and the plain one has both.
 """
 
 from __future__ import annotations
 
 import contextlib
+import contextvars
+import dataclasses
+import functools
+import importlib
+import threading
+import warnings
 from collections.abc import Callable, Iterator
+from importlib import metadata
 
 import jax
 import jax.numpy as jnp
-import numpy as np
 
 MAX_UNROLLED = 16  # rows; the unrolled code grows as n³/6 multiply-adds
-MAX_STATIC_INDICES = 64  # entries of a trace-time index array written as static slices (more: XLA's gather)
 MAX_MASKED_ITERATIONS = 8  # a longer solver loop stays MJX's while loop (the masked form is written out in full)
-SOLVER_MODULE = "mujoco.mjx._src.solver"  # the only loops the substitution touches are those of MJX's solver
+VALIDATED_MJX = ("3.17.0",)  # mujoco-mjx versions whose solver/smooth modules this was checked against
+TARGETS = {"mujoco.mjx._src.solver": ("lax", "scipy"), "mujoco.mjx._src.smooth": ("scipy",)}
+
+
+@dataclasses.dataclass(frozen=True)
+class FastOptions:
+    """What to substitute (static: part of the traced program)."""
+
+    unrolled_cholesky: bool = True
+    solver_iterations: int | None = None  # the model's opt.iterations: masked solver loop and unrolled line search
+    unroll_line_search: bool = True
 
 
 def cholesky_upper(a: jax.Array) -> jax.Array:
@@ -66,36 +77,6 @@ def cho_solve_upper(u: jax.Array, b: jax.Array) -> jax.Array:
     return jnp.stack(x)
 
 
-def _static_index(idx, n: int) -> np.ndarray | None:
-    """`idx` as non-negative indices when it is a 1-D integer list/array known at trace time (a Tracer is neither)
-    with 1 to `MAX_STATIC_INDICES` entries in [-n, n); otherwise None (the library's gather then applies)."""
-    if not isinstance(idx, (list, np.ndarray)):
-        return None
-    a = np.asarray(idx)
-    if a.ndim != 1 or not 0 < a.size <= MAX_STATIC_INDICES or a.dtype.kind not in "iu" or (a < -n).any() \
-            or (a >= n).any():
-        return None
-    return np.where(a < 0, a + n, a)
-
-
-def static_take_rows(x: jax.Array, idx: np.ndarray) -> jax.Array | None:
-    """x[idx] along axis 0 for a 1-D integer index array known at trace time, as static slices of the runs of
-    consecutive indices joined by one concatenate; None where that does not apply (see `_static_index`)."""
-    idx = _static_index(idx, x.shape[0])
-    if idx is None:
-        return None
-    runs, start = [], 0
-    for k in range(1, idx.size + 1):
-        if k == idx.size or idx[k] != idx[k - 1] + 1:
-            runs.append(x[int(idx[start]):int(idx[k - 1]) + 1])
-            start = k
-    return runs[0] if len(runs) == 1 else jnp.concatenate(runs, axis=0)
-
-
-def _small(a: jax.Array) -> bool:
-    return a.ndim == 2 and a.shape[0] == a.shape[1] and a.shape[0] <= MAX_UNROLLED
-
-
 def masked_while_loop(max_iter: int) -> Callable:
     """A `lax.while_loop` replacement for loops known to stop within `max_iter` iterations: the body runs
     `max_iter` times in straight-line code, each update kept only where the condition still holds."""
@@ -110,81 +91,122 @@ def masked_while_loop(max_iter: int) -> Callable:
     return while_loop
 
 
+_ACTIVE: contextvars.ContextVar[FastOptions | None] = contextvars.ContextVar("mjxsweep_fast_step", default=None)
+
+
+def _small(a: jax.Array) -> bool:
+    return a.ndim == 2 and a.shape[0] == a.shape[1] and a.shape[0] <= MAX_UNROLLED
+
+
+def _cho_factor(a, lower=False, overwrite_a=False, check_finite=True):
+    opts, a = _ACTIVE.get(), jnp.asarray(a)
+    if opts is None or not opts.unrolled_cholesky or lower or not _small(a):
+        return jax.scipy.linalg.cho_factor(a, lower=lower, overwrite_a=overwrite_a, check_finite=check_finite)
+    return cholesky_upper(a), False
+
+
+def _cho_solve(c_and_lower, b, overwrite_b=False, check_finite=True):
+    opts = _ACTIVE.get()
+    c, lower = c_and_lower
+    c, b = jnp.asarray(c), jnp.asarray(b)
+    if (opts is None or not opts.unrolled_cholesky or lower or not _small(c) or b.ndim not in (1, 2)
+            or b.shape[0] != c.shape[0]):
+        return jax.scipy.linalg.cho_solve(c_and_lower, b, overwrite_b=overwrite_b, check_finite=check_finite)
+    return cho_solve_upper(c, b)
+
+
+def _masked(opts: FastOptions | None) -> bool:
+    return opts is not None and bool(opts.solver_iterations) and opts.solver_iterations <= MAX_MASKED_ITERATIONS
+
+
+def _while_loop(cond_fun, body_fun, init_val):
+    opts = _ACTIVE.get()
+    if _masked(opts):
+        return masked_while_loop(opts.solver_iterations)(cond_fun, body_fun, init_val)
+    return jax.lax.while_loop(cond_fun, body_fun, init_val)
+
+
+def _scan(f, init, xs=None, length=None, **kwargs):
+    opts = _ACTIVE.get()
+    if _masked(opts) and opts.unroll_line_search:
+        kwargs["unroll"] = True
+    return jax.lax.scan(f, init, xs, length, **kwargs)
+
+
+class _Namespace:
+    """Stands in for a module inside MJX: `overrides` by name, everything else from `real`."""
+
+    def __init__(self, real, overrides: dict):
+        self._real, self._overrides = real, overrides
+
+    def __getattr__(self, name):
+        return self._overrides[name] if name in self._overrides else getattr(self._real, name)
+
+
+def _stand_in(parts: tuple[str, ...]) -> _Namespace:
+    over = {}
+    if "lax" in parts:
+        over["lax"] = _Namespace(jax.lax, {"while_loop": _while_loop, "scan": _scan})
+    if "scipy" in parts:
+        linalg = _Namespace(jax.scipy.linalg, {"cho_factor": _cho_factor, "cho_solve": _cho_solve})
+        over["scipy"] = _Namespace(jax.scipy, {"linalg": linalg})
+    return _Namespace(jax, over)
+
+
+@functools.lru_cache(maxsize=None)
+def supported() -> bool:
+    """True when the installed MJX is one this was validated with and still calls through `jax`; else one warning."""
+    version = metadata.version("mujoco-mjx")
+    why = ""
+    if version not in VALIDATED_MJX:
+        why = f"mujoco-mjx {version} is not one of the validated versions {', '.join(VALIDATED_MJX)}"
+    else:
+        for name in TARGETS:
+            if getattr(importlib.import_module(name), "jax", None) is not jax:
+                why = f"{name} no longer refers to jax as a module global"
+    if why:
+        warnings.warn(f"fast_step: {why}; the physics step is plain MJX (slower on a GPU, same results)", stacklevel=3)
+    return not why
+
+
+class _Installer:
+    """Puts the stand-ins into MJX's modules while at least one fast_step is active (thread-safe, nestable)."""
+
+    def __init__(self):
+        self._lock, self._users, self._saved = threading.Lock(), 0, {}
+
+    def enter(self) -> None:
+        with self._lock:
+            if self._users == 0:
+                for name, parts in TARGETS.items():
+                    module = importlib.import_module(name)
+                    self._saved[name] = module.jax
+                    module.jax = _stand_in(parts)
+            self._users += 1
+
+    def exit(self) -> None:
+        with self._lock:
+            self._users -= 1
+            if self._users == 0:
+                for name, real in self._saved.items():
+                    importlib.import_module(name).jax = real
+                self._saved.clear()
+
+
+_INSTALLER = _Installer()
+
+
 @contextlib.contextmanager
-def fast_step(unrolled_cholesky: bool = True, solver_iterations: int | None = None,
-              unroll_line_search: bool = True, static_gathers: bool = False) -> Iterator[None]:
-    """While active, MJX's Cholesky calls on small 2-D matrices use the unrolled code, (with
-    `solver_iterations`, the model's `opt.iterations`) its solver loop is a fixed sequence of masked iterations
-    and its line search is unrolled, and (with `static_gathers`) its small trace-time gathers are static slices."""
-    linalg, lax = jax.scipy.linalg, jax.lax
-    library_factor, library_solve = linalg.cho_factor, linalg.cho_solve
-    library_while, library_scan = lax.while_loop, lax.scan
-    masked = None
-    if solver_iterations and solver_iterations <= MAX_MASKED_ITERATIONS:
-        masked = masked_while_loop(solver_iterations)
-
-    def cho_factor(a, lower=False, overwrite_a=False, check_finite=True):
-        a = jnp.asarray(a)
-        if lower or not _small(a):
-            return library_factor(a, lower=lower, overwrite_a=overwrite_a, check_finite=check_finite)
-        return cholesky_upper(a), False
-
-    def cho_solve(c_and_lower, b, overwrite_b=False, check_finite=True):
-        c, lower = c_and_lower
-        c, b = jnp.asarray(c), jnp.asarray(b)
-        if lower or not _small(c) or b.ndim not in (1, 2) or b.shape[0] != c.shape[0]:
-            return library_solve(c_and_lower, b, overwrite_b=overwrite_b, check_finite=check_finite)
-        return cho_solve_upper(c, b)
-
-    def while_loop(cond_fun, body_fun, init_val):
-        if masked is not None and getattr(body_fun, "__module__", "") == SOLVER_MODULE:
-            return masked(cond_fun, body_fun, init_val)
-        return library_while(cond_fun, body_fun, init_val)
-
-    def scan(f, init, xs=None, length=None, **kwargs):
-        if masked is not None and unroll_line_search and getattr(f, "__module__", "") == SOLVER_MODULE:
-            kwargs["unroll"] = True
-        return library_scan(f, init, xs, length, **kwargs)
-
-    patches = [(lax, "while_loop", while_loop), (lax, "scan", scan)]  # (owner, attribute, replacement)
-    if unrolled_cholesky:
-        patches += [(linalg, "cho_factor", cho_factor), (linalg, "cho_solve", cho_solve)]
-    if static_gathers:
-        patches += _static_gather_patches()
-    saved = [(owner, name, getattr(owner, name)) for owner, name, _ in patches]
-    for owner, name, replacement in patches:
-        setattr(owner, name, replacement)
+def fast_step(options: FastOptions | None) -> Iterator[bool]:
+    """Trace an `mjx.step` inside this to bake in the substitutions of `options` (None: plain MJX). Yields whether
+    they apply (False on an MJX version it was not validated with)."""
+    if options is None or not supported():
+        yield False
+        return
+    _INSTALLER.enter()
+    token = _ACTIVE.set(options)
     try:
-        yield
+        yield True
     finally:
-        for owner, name, library in saved:
-            setattr(owner, name, library)
-
-
-def _static_gather_patches() -> list[tuple[object, str, Callable]]:
-    """Replacements for MJX's `scan._take` and for Tracer indexing (`x[idx]`), with static slices where
-    `_static_index` applies and the library call everywhere else."""
-    from jax._src.numpy import indexing  # Tracer.__getitem__ looks `indexing.rewriting_take` up at call time
-    from mujoco.mjx._src import scan as mjx_scan
-
-    library_take, library_rewriting_take = mjx_scan._take, indexing.rewriting_take
-
-    def take(obj, idx):  # the same pytree map as MJX's, its gather branch as static slices
-        if isinstance(obj, np.ndarray):
-            return library_take(obj, idx)
-
-        def leaf(x):
-            taken = static_take_rows(x, idx)
-            return library_take(x, idx) if taken is None else taken
-
-        return jax.tree_util.tree_map(leaf, obj)
-
-    def rewriting_take(arr, idx, **kwargs):  # arr[idx] with idx one index array or a tuple of them (leading axes)
-        parts = idx if isinstance(idx, tuple) else (idx,)
-        arrays = [_static_index(p, d) for p, d in zip(parts, np.shape(arr))]
-        if kwargs or not 0 < len(parts) <= np.ndim(arr) or any(a is None for a in arrays) \
-                or len({a.size for a in arrays}) != 1:
-            return library_rewriting_take(arr, idx, **kwargs)
-        return jnp.stack([arr[tuple(int(a[k]) for a in arrays)] for k in range(arrays[0].size)])
-
-    return [(mjx_scan, "_take", take), (indexing, "rewriting_take", rewriting_take)]
+        _ACTIVE.reset(token)
+        _INSTALLER.exit()

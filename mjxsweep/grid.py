@@ -1,6 +1,8 @@
-"""Grid axes -> a flat batch of per-configuration parameters, with delays and periods in whole physics steps.
+"""Grid axes (or a list of points) -> a flat batch of per-configuration values, delays and periods in whole
+physics steps; the runs of identical neighbours; shards of the flat range.
 
-Flat index order is C order over (lam, delay, freq, duty), so `flat.reshape(config.grid_shape)` restores the axes.
+Flat index order is C order over `config.dims` (lam, delay, freq, duty, then drop_height_m and k_total when
+swept), so `flat.reshape(config.grid_shape)` restores the axes.
 """
 
 from __future__ import annotations
@@ -11,7 +13,7 @@ import warnings
 
 import numpy as np
 
-from .config import SweepConfig
+from .config import ConfigError, SweepConfig
 
 
 def _steps(seconds: np.ndarray, dt: float) -> np.ndarray:
@@ -50,14 +52,19 @@ def on_steps(period: np.ndarray, duty: np.ndarray, min_on_s: float, dt: float) -
 class FlatGrid:
     """Per-configuration parameters of the whole grid, each of shape (n_configs,), C order over the axes."""
 
-    lam: np.ndarray  # (n,) passive fraction
+    lam: np.ndarray  # (n,) float32 passive fraction
     delay_steps: np.ndarray  # (n,) int32
     period_steps: np.ndarray  # (n,) int32
     on_steps: np.ndarray  # (n,) int32
+    drop_height_m: np.ndarray  # (n,) float64 (MuJoCo C starts from it exactly; MJX from its float32)
+    k_total: np.ndarray  # (n,) float32, Nm/rad
 
     @property
     def size(self) -> int:
         return int(self.lam.shape[0])
+
+    def take(self, rows: np.ndarray) -> FlatGrid:
+        return FlatGrid(**{f.name: getattr(self, f.name)[rows] for f in dataclasses.fields(self)})
 
     @property
     def history_len(self) -> int:
@@ -70,31 +77,46 @@ def history_bucket(needed: int) -> int:
     return max(128, 1 << (needed - 1).bit_length())
 
 
-def flat_grid(config: SweepConfig) -> FlatGrid:
-    """Expand the four axes into flat arrays (C order over lam, delay, freq, duty)."""
+def points(config: SweepConfig, *, lam, delay_ms, freq_hz, duty, drop_height_m, k_total) -> FlatGrid:
+    """A flat batch of arbitrary configurations (1-D arrays of equal length, or scalars)."""
     dt = config.timestep_s
-    period = period_steps(np.array(config.freq_hz), dt)
-    delay = delay_steps(np.array(config.delay_ms) * 1e-3, dt)
-    lam, dly, per, duty = np.meshgrid(np.array(config.lam), delay, period, np.array(config.duty), indexing="ij")
-    return FlatGrid(
-        lam=lam.ravel().astype(np.float32),
-        delay_steps=dly.ravel().astype(np.int32),
-        period_steps=per.ravel().astype(np.int32),
-        on_steps=on_steps(per.ravel(), duty.ravel(), config.min_on_ms * 1e-3, dt),
-    )
+    lam, delay_ms, freq_hz, duty, drop, k = np.broadcast_arrays(*(np.atleast_1d(np.asarray(x, float)) for x in (
+        lam, delay_ms, freq_hz, duty, drop_height_m, k_total)))
+    per = period_steps(freq_hz, dt)
+    return FlatGrid(lam=lam.astype(np.float32), delay_steps=delay_steps(delay_ms * 1e-3, dt).astype(np.int32),
+                    period_steps=per.astype(np.int32), on_steps=on_steps(per, duty, config.min_on_ms * 1e-3, dt),
+                    drop_height_m=drop.astype(np.float64), k_total=k.astype(np.float32))
+
+
+def flat_grid(config: SweepConfig) -> FlatGrid:
+    """Expand the axes into flat arrays (C order over config.dims)."""
+    dt = config.timestep_s
+    per_axis = {"lam": np.array(config.lam, np.float32), "delay_ms": delay_steps(np.array(config.delay_ms) * 1e-3, dt),
+                "freq_hz": period_steps(np.array(config.freq_hz), dt), "duty": np.array(config.duty),
+                "drop_height_m": np.array(config.drop_height_m, np.float64),
+                "k_total": np.array(config.k_total, np.float32)}
+    mesh = dict(zip(config.dims, (m.ravel() for m in np.meshgrid(*(per_axis[a] for a in config.dims), indexing="ij"))))
+    flat = lambda a: mesh[a] if a in mesh else np.full(config.n_configs, per_axis[a][0])
+    per = flat("freq_hz").astype(np.int32)
+    return FlatGrid(lam=flat("lam"), delay_steps=flat("delay_ms").astype(np.int32), period_steps=per,
+                    on_steps=on_steps(per, flat("duty"), config.min_on_ms * 1e-3, dt),
+                    drop_height_m=flat("drop_height_m"), k_total=flat("k_total"))
+
+
+STORED = {"delay_ms": "delay_s"}  # axis name in the config -> in files (delays are stored in seconds)
+AXIS_UNITS = {"lam": "1", "delay_s": "s", "freq_hz": "Hz", "duty": "1", "drop_height_m": "m", "k_total": "Nm/rad"}
 
 
 def axis_values(config: SweepConfig) -> dict[str, np.ndarray]:
-    """The axis coordinates as stored (delays in seconds after rounding to physics steps, frequencies after rounding)."""
+    """The axis coordinates as stored, in config.dims order (delays in seconds after rounding to physics steps,
+    frequencies after rounding)."""
     dt = config.timestep_s
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # already warned in flat_grid
-        return {
-            "lam": np.array(config.lam, dtype=np.float64),
-            "delay_s": delay_steps(np.array(config.delay_ms) * 1e-3, dt) * dt,
-            "freq_hz": 1.0 / (period_steps(np.array(config.freq_hz), dt) * dt),
-            "duty": np.array(config.duty, dtype=np.float64),
-        }
+        values = {"delay_s": delay_steps(np.array(config.delay_ms) * 1e-3, dt) * dt,
+                  "freq_hz": 1.0 / (period_steps(np.array(config.freq_hz), dt) * dt)}
+    return {STORED.get(a, a): values.get(STORED.get(a, a), np.array(getattr(config, a), dtype=np.float64))
+            for a in config.dims}
 
 
 def run_starts(grid: FlatGrid, lo: int = 0, hi: int | None = None) -> np.ndarray:
@@ -102,13 +124,24 @@ def run_starts(grid: FlatGrid, lo: int = 0, hi: int | None = None) -> np.ndarray
 
     Two neighbouring configurations (C order) are the same simulation when their λ and whole-step delay, period and
     motor window agree: e.g. every duty at 1 kHz (the window is one step), or duties that round to the same window.
-    At λ = 1 the motor is off (K_active = 0), so delay, rate and duty do not matter at all. The sweep simulates the
-    first configuration of each run and copies its metrics to the rest of the run.
+    At λ = 1 the motor is off (K_active = 0), so delay, rate and duty do not matter at all. The drop height and
+    K_total must agree too. The sweep simulates the first configuration of each run and copies its metrics to the
+    rest of the run.
     """
     hi = grid.size if hi is None else hi
     motor_off = grid.lam[lo:hi] == 1.0
-    key = np.stack([grid.lam[lo:hi].view(np.int32)] + [np.where(motor_off, 0, a[lo:hi])
-                                                      for a in (grid.delay_steps, grid.period_steps, grid.on_steps)])
+    key = np.stack([grid.lam[lo:hi], grid.drop_height_m[lo:hi], grid.k_total[lo:hi]]
+                   + [np.where(motor_off, 0, a[lo:hi]) for a in (grid.delay_steps, grid.period_steps, grid.on_steps)])
     new = np.ones(hi - lo, bool)
     new[1:] = (key[:, 1:] != key[:, :-1]).any(axis=0)
     return lo + np.flatnonzero(new).astype(np.int64)
+
+
+def shard_range(n_configs: int, shard: tuple[int, int] | None) -> tuple[int, int]:
+    """Flat index range [lo, hi) of shard i of N (contiguous, sizes differing by at most one)."""
+    if shard is None:
+        return 0, n_configs
+    i, n = shard
+    if not (1 <= n <= n_configs and 0 <= i < n):
+        raise ConfigError(f"shard: {i}/{n} is out of range; allowed: i/N with 0 <= i < N <= {n_configs} (the grid size)")
+    return i * n_configs // n, (i + 1) * n_configs // n

@@ -28,7 +28,7 @@ import scipy.optimize
 from .analysis import PendulumParams, stability_map
 from .config import SweepConfig, make_config
 from .grid import delay_steps, on_steps, period_steps
-from .model import LegLayout, leg_layout, load_model, standing_height
+from .robots import Layout, get_robot
 
 # "stable": asymptotic stability of the sampled linear loop; "settles": its dominant decay rate and duty-averaged
 # standing height against the simulation's thresholds; "response": the linear leg's landing run through the
@@ -53,16 +53,16 @@ def _knee_range(mj_model: mujoco.MjModel) -> tuple[float, float]:
     return 0.0, math.pi - 1e-6
 
 
-def standing_pose(mj_model: mujoco.MjModel, layout: LegLayout, q: float) -> tuple[np.ndarray, np.ndarray]:
+def standing_pose(mj_model: mujoco.MjModel, layout: Layout, q: float) -> tuple[np.ndarray, np.ndarray]:
     """(qpos (nq,), J (nv,)) of the leg standing on its foot at knee flexion q (rad); J = dqpos/dq in dof space."""
     qpos = mj_model.qpos0.copy()
-    qpos[layout.rail_qpos] = standing_height(layout, q)
-    qpos[layout.hip_qpos] = -0.5 * q
-    qpos[layout.knee_qpos] = q
+    qpos[layout.height_qpos] = layout.standing_height(q)
+    qpos[layout.hip_qpos[0]] = -0.5 * q
+    qpos[layout.knee_qpos[0]] = q
     jac = np.zeros(mj_model.nv)
-    jac[layout.rail_dof] = -layout.segment_length_m * math.sin(0.5 * q)
+    jac[layout.height_dof] = -layout.segment_length_m * math.sin(0.5 * q)
     jac[_dof(mj_model, "hip")] = -0.5
-    jac[layout.knee_dof] = 1.0
+    jac[layout.knee_dof[0]] = 1.0
     return qpos, jac
 
 
@@ -72,7 +72,7 @@ def _forward_at_rest(mj_model: mujoco.MjModel, data: mujoco.MjData, qpos: np.nda
     mujoco.mj_forward(mj_model, data)
 
 
-def gravity_gradient(mj_model: mujoco.MjModel, layout: LegLayout, q: float, data: mujoco.MjData | None = None) -> float:
+def gravity_gradient(mj_model: mujoco.MjModel, layout: Layout, q: float, data: mujoco.MjData | None = None) -> float:
     """dV/dq (Nm/rad) along the standing path: Jᵀ qfrc_bias at rest (qfrc_bias = ∂V/∂qpos when qvel = 0).
 
     Negative for a bent leg: flexing lowers the body, so gravity pushes the knee further into flexion.
@@ -83,7 +83,7 @@ def gravity_gradient(mj_model: mujoco.MjModel, layout: LegLayout, q: float, data
     return float(jac @ data.qfrc_bias)
 
 
-def static_knee_angle(mj_model: mujoco.MjModel, layout: LegLayout, stiffness: float, rest_rad: float) -> float:
+def static_knee_angle(mj_model: mujoco.MjModel, layout: Layout, stiffness: float, rest_rad: float) -> float:
     """Knee flexion (rad) at which a knee spring `stiffness` (Nm/rad) about `rest_rad` holds the standing leg:
     stiffness·(q − rest) = −dV/dq, searched between the rest angle and the knee's upper limit.
 
@@ -105,7 +105,7 @@ def static_knee_angle(mj_model: mujoco.MjModel, layout: LegLayout, stiffness: fl
 
 
 def knee_linearisation(mj_model: mujoco.MjModel, q_eq: float, k_total: float,
-                       layout: LegLayout | None = None) -> PendulumParams:
+                       layout: Layout | None = None) -> PendulumParams:
     """Pendulum of the standing leg about knee flexion `q_eq` (rad), from the compiled MuJoCo model.
 
     inertia = Jᵀ M(q_eq) J (kg·m²; mj_fullM, so link masses, link inertias and armature are all in it),
@@ -113,7 +113,7 @@ def knee_linearisation(mj_model: mujoco.MjModel, q_eq: float, k_total: float,
     which carries the J′ᵀ ∂V/∂qpos term of the curved path); `k_total` (Nm/rad) is copied.
     The foot is taken as pinned: the softness of the contact and of the hip equality is not in it.
     """
-    layout = layout or leg_layout(mj_model)
+    layout = layout or get_robot("leg").layout(mj_model)
     data = mujoco.MjData(mj_model)
     qpos, jac = standing_pose(mj_model, layout, q_eq)
     _forward_at_rest(mj_model, data, qpos)
@@ -126,9 +126,10 @@ def knee_linearisation(mj_model: mujoco.MjModel, q_eq: float, k_total: float,
                           k_total=float(k_total), mgl=float(stiffness))
 
 
-def _model(config: SweepConfig) -> tuple[mujoco.MjModel, LegLayout]:
-    mj_model = load_model(config.model or None, timestep_s=config.timestep_s)
-    return mj_model, leg_layout(mj_model)
+def _model(config: SweepConfig) -> tuple[mujoco.MjModel, Layout]:
+    robot = get_robot(config.robot)
+    mj_model = robot.load(config.model or None, timestep_s=config.timestep_s)
+    return mj_model, robot.layout(mj_model)
 
 
 def equilibrium_knee(config: SweepConfig, final_height_m: float | None = None) -> float:
@@ -142,7 +143,7 @@ def equilibrium_knee(config: SweepConfig, final_height_m: float | None = None) -
     """
     mj_model, layout = _model(config)
     if final_height_m is None:
-        return static_knee_angle(mj_model, layout, config.k_total, math.radians(config.knee_rest_deg))
+        return static_knee_angle(mj_model, layout, config.scalar("k_total"), math.radians(config.knee_rest_deg))
     ratio = (float(final_height_m) - layout.foot_radius_m) / layout.leg_length_m
     if not (math.isfinite(ratio) and 0.0 < ratio < 1.0):
         raise ValueError(f"final_height_m: {final_height_m!r} m is out of range; allowed: {layout.foot_radius_m:g} m "
@@ -156,7 +157,7 @@ def leg_pendulum(config: SweepConfig, final_height_m: float | None = None) -> Pe
     Linearised at `equilibrium_knee(config, final_height_m)` (the static balance by default).
     """
     mj_model, layout = _model(config)
-    return knee_linearisation(mj_model, equilibrium_knee(config, final_height_m), config.k_total, layout)
+    return knee_linearisation(mj_model, equilibrium_knee(config, final_height_m), config.scalar("k_total"), layout)
 
 
 # --------------------------------------------------------------------------------------------- landing inputs
@@ -172,14 +173,14 @@ def touchdown(config: SweepConfig) -> tuple[int, float]:
     mj_model, layout = _model(config)
     rest = math.radians(config.knee_rest_deg)
     g = float(np.linalg.norm(mj_model.opt.gravity))
-    fall = max(config.drop_height_m - standing_height(layout, rest), 0.0)
+    fall = max(config.scalar("drop_height_m") - layout.standing_height(rest), 0.0)
     data = mujoco.MjData(mj_model)
     qpos, jac = standing_pose(mj_model, layout, rest)
     _forward_at_rest(mj_model, data, qpos)
     mass = np.zeros((mj_model.nv, mj_model.nv))
     mujoco.mj_fullM(mj_model, data, mass)
     v_minus = np.zeros(mj_model.nv)
-    v_minus[layout.rail_dof] = -math.sqrt(2.0 * g * fall)
+    v_minus[layout.height_dof] = -math.sqrt(2.0 * g * fall)
     step = int(math.floor(math.sqrt(2.0 * fall / g) / config.timestep_s + 0.5))
     return step, float(jac @ mass @ v_minus / (jac @ mass @ jac))
 
@@ -205,7 +206,7 @@ def mean_stiffness(config: SweepConfig, axes: dict[str, np.ndarray]) -> np.ndarr
     """
     t = _timing(config, axes)
     share = t["on"] / t["period"]
-    return (config.k_total * (t["lam"] + (1.0 - t["lam"]) * share)).reshape(t["shape"])
+    return (config.scalar("k_total") * (t["lam"] + (1.0 - t["lam"]) * share)).reshape(t["shape"])
 
 
 def _standing_equilibria(config: SweepConfig, stiffness: np.ndarray) -> dict[float, float]:
@@ -226,7 +227,7 @@ def predicted_final_height(config: SweepConfig, axes: dict[str, np.ndarray]) -> 
     layout = _model(config)[1]
     stiffness = np.round(mean_stiffness(config, axes), 12)  # equal shares must share one root solve
     angle = _standing_equilibria(config, stiffness)
-    height = {k: (standing_height(layout, q) if math.isfinite(q) else -math.inf) for k, q in angle.items()}
+    height = {k: (layout.standing_height(q) if math.isfinite(q) else -math.inf) for k, q in angle.items()}
     return np.vectorize(height.__getitem__, otypes=[float])(stiffness)
 
 
@@ -252,7 +253,7 @@ def _zoh(inertia: float, damping: float, stiffness: float, dt: float) -> tuple[n
     return e[:2, :2], e[:2, 2]
 
 
-def _land(config: SweepConfig, layout: LegLayout, knee_range: tuple[float, float], cells: dict[str, np.ndarray],
+def _land(config: SweepConfig, layout: Layout, knee_range: tuple[float, float], cells: dict[str, np.ndarray],
           touch: tuple[int, float], band: float) -> tuple[np.ndarray, np.ndarray]:
     """Settling time (s) and final height (m), (n,), of n linear landings; `cells` holds per-cell (n, ...) arrays
     phi, gamma (one-step ZOH), q_eq, k_active, share and the step counts period, delay, on."""
@@ -313,14 +314,14 @@ def linear_response(data: dict[str, Any]) -> dict[str, np.ndarray]:
     angle = _standing_equilibria(config, stiffness)
     q_eq = np.array([angle[float(k)] for k in stiffness])
     stands = np.isfinite(q_eq)
-    plants = {k: knee_linearisation(mj_model, q, config.k_total, layout) for k, q in angle.items() if math.isfinite(q)}
-    k_passive = t["lam"] * config.k_total
+    plants = {k: knee_linearisation(mj_model, q, config.scalar("k_total"), layout) for k, q in angle.items() if math.isfinite(q)}
+    k_passive = t["lam"] * config.scalar("k_total")
     zoh: dict[tuple[float, float], tuple[np.ndarray, np.ndarray]] = {}
     for k, kp in {(float(a), float(b)) for a, b in zip(stiffness[stands], k_passive[stands])}:
         p = plants[k]
         zoh[(k, kp)] = _zoh(p.inertia, p.damping, kp + p.mgl, config.timestep_s)
     touch = touchdown(config)
-    band = config.settle_band * (config.drop_height_m - standing_height(layout, equilibrium_knee(config)))
+    band = config.settle_band * (config.scalar("drop_height_m") - layout.standing_height(equilibrium_knee(config)))
 
     settle = np.full(q_eq.shape, math.inf)
     final = np.full(q_eq.shape, math.nan)
@@ -329,7 +330,7 @@ def linear_response(data: dict[str, Any]) -> dict[str, np.ndarray]:
         idx = todo[start:start + _BLOCK]
         pairs = [zoh[(float(stiffness[i]), float(k_passive[i]))] for i in idx]
         cells = {"phi": np.stack([p[0] for p in pairs]), "gamma": np.stack([p[1] for p in pairs]),
-                 "q_eq": q_eq[idx], "k_active": config.k_total - k_passive[idx],
+                 "q_eq": q_eq[idx], "k_active": config.scalar("k_total") - k_passive[idx],
                  "share": t["on"][idx] / t["period"][idx],
                  "period": t["period"][idx], "delay": t["delay"][idx], "on": t["on"][idx]}
         settle[idx], final[idx] = _land(config, layout, _knee_range(mj_model), cells, touch, band)

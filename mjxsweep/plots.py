@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import warnings
 from pathlib import Path
 from typing import Any
 
@@ -12,6 +13,9 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.colors import ListedColormap  # noqa: E402
 
+from .config import ConfigError  # noqa: E402
+from .link import agreement, analytic_stable  # noqa: E402
+from .robots import ModelError  # noqa: E402
 from .storage import read_results  # noqa: E402
 
 FAILED_GREY = "#c8c8c8"
@@ -43,9 +47,12 @@ def draw_map(ax, delay_ms: np.ndarray, lam: np.ndarray, settling: np.ndarray, vi
 
 
 def _grid(data: dict[str, Any]):
+    """The four core axes and the maps; a swept drop height or K_total is shown at its first value."""
     ax = data["axes"]
     m = data["metrics"]
-    return ax["lam"], ax["delay_s"] * 1e3, ax["freq_hz"], ax["duty"], m["settling_time_s"], m["viable"].astype(bool)
+    first = lambda a: a[(...,) + (0,) * (a.ndim - 4)] if a.ndim > 4 else a
+    return (ax["lam"], ax["delay_s"] * 1e3, ax["freq_hz"], ax["duty"], first(m["settling_time_s"]),
+            first(m["viable"]).astype(bool))
 
 
 def plot_map_at(data: dict[str, Any], path: Path, freq_index: int = -1, duty_index: int = -1,
@@ -130,14 +137,12 @@ def plot_trajectories(data: dict[str, Any], path: Path, max_lines: int = 8) -> P
 def analytic_overlay(data: dict[str, Any]) -> tuple[np.ndarray | None, list[dict]]:
     """The linearised leg's sampled-data stability verdict on the file's grid, and the verdict agreement reports
     ('stable': asymptotic stability; 'response': the linear leg scored by the simulation's own rules)."""
-    from .link import agreement, analytic_stable
-
+    if data["config"].get("robot", "leg") != "leg" or len(data["axes"]) != 4:
+        return None, []  # the linearised model is the single leg's, on the four core axes
     try:
         stable = analytic_stable(data)
         return stable, [agreement(data, "stable"), agreement(data, "response")]
-    except Exception as err:  # a custom model without the leg's joints: no analytic link, but still draw the maps
-        import warnings
-
+    except (ConfigError, ModelError) as err:  # a custom model without the leg's joints: no analytic link
         warnings.warn(f"analytic overlay skipped: {err}", stacklevel=2)
         return None, []
 

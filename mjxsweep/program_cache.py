@@ -21,6 +21,10 @@ from pathlib import Path
 from typing import Any
 
 import jax
+import jaxlib
+import mujoco
+import numpy as np
+from importlib.metadata import version
 
 SUBDIR = "mjxsweep-programs"
 TRACE_SETTINGS = ("jax_enable_x64", "jax_default_matmul_precision", "jax_numpy_rank_promotion",
@@ -39,20 +43,12 @@ def _package_digest() -> bytes:
 
 def model_bytes(mj_model) -> bytes:
     """The compiled model as MJB bytes (what the program was traced from)."""
-    import mujoco
-    import numpy as np
-
     out = np.empty(mujoco.mj_sizeModel(mj_model), np.uint8)
     mujoco.mj_saveModel(mj_model, None, out)
     return out.tobytes()
 
 
 def program_key(name: str, parts: Sequence[Any], args: Sequence[Any], device: jax.Device) -> str:
-    from importlib.metadata import version
-
-    import jaxlib
-    import mujoco
-
     h = hashlib.sha256(_package_digest())
     settings = {k: getattr(jax.config, k, None) for k in TRACE_SETTINGS}  # options that shape the traced program
     for part in (name, jax.__version__, jaxlib.__version__, mujoco.__version__, version("mujoco-mjx"),
@@ -78,8 +74,9 @@ def cache_dir() -> Path | None:
 
 
 def compiled_program(fn: Callable, args: Sequence[Any], *, name: str, key_parts: Sequence[Any],
-                     device: jax.Device, directory: Path | None) -> Callable:
+                     device: jax.Device, directory: Path | None, pytrees: Sequence[type] = ()) -> Callable:
     """`fn` compiled for `args` (arrays or ShapeDtypeStructs); through an exported program in `directory` when given.
+    `pytrees`: the NamedTuple types in the arguments and results (registered for jax.export's serialisation).
 
     Without a directory, or when export is unavailable (the `flatbuffers` package), this is `jit(fn).lower().compile()`.
     """
@@ -87,7 +84,7 @@ def compiled_program(fn: Callable, args: Sequence[Any], *, name: str, key_parts:
     plain = lambda: jax.jit(fn).lower(*shapes).compile()
     if directory is None or importlib.util.find_spec("flatbuffers") is None:  # jax.export serialization needs it
         return plain()
-    _register_pytrees()
+    _register_pytrees(pytrees)
     path = directory / f"{name}-{program_key(name, key_parts, shapes, device)}.jaxexport"
     try:
         exported = _load(path) or _store(jax.export.export(jax.jit(fn), platforms=[export_platform(device)])(*shapes),
@@ -125,14 +122,9 @@ def export_platform(device: jax.Device) -> str:
 _REGISTERED: set[type] = set()
 
 
-def _register_pytrees() -> None:
-    """Tell jax.export how to (de)serialize this package's NamedTuple pytrees (once per process)."""
-    from .controller import ControlParams
-    from .metrics import Accumulators, Criteria
-    from .rollout import LegParams, RunOutput
-    from .sweep import Verdict  # imported at call time: sweep imports this module
-
-    for t in (LegParams, ControlParams, RunOutput, Accumulators, Criteria, Verdict):
+def _register_pytrees(types: Sequence[type]) -> None:
+    """Tell jax.export how to (de)serialize NamedTuple pytrees (once per type and process)."""
+    for t in types:
         if t not in _REGISTERED:
             jax.export.register_namedtuple_serialization(t, serialized_name=f"mjxsweep.{t.__name__}")
             _REGISTERED.add(t)

@@ -2,7 +2,7 @@
 
 Masses, inertias, segment lengths, joint damping, knee range and foot radius are read from the shipped MJCF, the
 hip is coupled to the knee (hip = −knee/2) by a gear constraint, and the knee torque comes from the same
-plain-Python controller as the MuJoCo C reference (`native.QueueController`). Contact is PyBullet's own (rigid,
+plain-Python controller as the MuJoCo C reference (`oracle.QueueController`). Contact is PyBullet's own (rigid,
 with its default ERP), so landings differ somewhat from MuJoCo's soft contact; the point is the cost per step.
 Optional: needs `pip install -e ".[bench]"` (pybullet).
 """
@@ -12,19 +12,19 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
-from .model import leg_layout, load_model
-from .native import QueueController
+from .robots import get_robot
+from .oracle import QueueController
 
 
 class PyBulletLeg:
     """One PyBullet world (DIRECT mode) holding the leg; `drop(...)` resets it and runs one landing."""
 
     def __init__(self, timestep_s: float = 0.001, mj_model: mujoco.MjModel | None = None):
-        import pybullet as pb
+        import pybullet as pb  # the optional `bench` extra: imported only when a PyBullet baseline is asked for
         from pybullet_utils.bullet_client import BulletClient  # setup only; the step loop calls pybullet directly
 
-        m = mj_model or load_model(timestep_s=timestep_s)
-        self.layout = lay = leg_layout(m)
+        m = mj_model or get_robot("leg").load(timestep_s=timestep_s)
+        self.layout = lay = get_robot("leg").layout(m)
         self.pb, self.client = pb, BulletClient(connection_mode=pb.DIRECT)
         c = self.client
         c.setGravity(0, 0, -9.81)
@@ -90,7 +90,7 @@ def drop_many(rows: list[dict]) -> list[float]:
 
 def available() -> bool:
     try:
-        import pybullet  # noqa: F401
+        import pybullet  # noqa: F401  (the optional `bench` extra)
     except ImportError:
         return False
     return True

@@ -1,6 +1,8 @@
-"""ONE drop-landing run of the leg on MJX: `lax.scan` over physics steps, metrics reduced on the device.
+"""ONE drop-landing run of any robot on MJX: `lax.scan` over physics steps, metrics reduced on the device.
 
-`rollout` is written for a single configuration; the sweep adds the batch axis once with `jax.vmap`.
+`rollout` is written for a single configuration; the sweep adds the batch axis once with `jax.vmap`. Its
+stages, `knee_torques` (controller) and `observe` (metrics), are shared with the MuJoCo C backend (native.py),
+which only replaces the physics step.
 """
 
 from __future__ import annotations
@@ -10,12 +12,14 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
-from ._mjx import mjx
+import numpy as np
 
-from .controller import ControlParams, controller_init, controller_step
-from .fast_step import fast_step
-from .metrics import Accumulators, Criteria, accumulate, accumulators_init, summarize
-from .model import LegLayout
+from ._mjx import mjx
+from .controller import ControllerState, ControlParams, MotorOutput, controller_init, controller_step
+from .fast_step import FastOptions, fast_step
+from .metrics import Accumulators, Criteria, accumulate, accumulators_init, reduce_init, reduce_step, status_of, \
+    summarize
+from .robots.base import Layout, Robot
 
 # A run is frozen (and flagged diverged) once a state is non-finite or a speed exceeds this (m/s or rad/s).
 MAX_SPEED = 1e3
@@ -23,76 +27,116 @@ MAX_SPEED = 1e3
 STATE_FIELDS = ("time", "qpos", "qvel", "act", "qacc_warmstart", "qfrc_applied", "qfrc_constraint")
 
 
-class LegParams(NamedTuple):
-    """Per-configuration parameters of one leg run (traced scalars; batched by vmap)."""
+class RunParams(NamedTuple):
+    """Per-configuration parameters of one run (traced scalars; batched by vmap). Every knee shares them."""
 
     k_passive: jax.Array  # Nm/rad, λ·K_total, the undelayed spring
     control: ControlParams  # the delayed active spring
+    drop_height: jax.Array  # m, the height signal at release
 
 
 @dataclasses.dataclass(frozen=True)
 class RunSpec:
-    """Static settings of a run: shapes and step counts. Changing one recompiles."""
+    """Static settings of a run: the robot, shapes and step counts. Changing one recompiles."""
 
-    layout: LegLayout
+    robot: Robot
+    layout: Layout
     n_steps: int
     history_len: int
     final_steps: int
     dt: float
-    traj_stride: int = 10  # decimation of kept hip trajectories (steps); sweep.TRAJ_STRIDE
-    unroll: int = 1  # physics steps per scan iteration (a GPU launch-overhead knob; benchmarks/gpu_ab.py)
-    unrolled_cholesky: bool = True  # fast_step: unrolled Cholesky for MJX's small matrices (False: library calls)
-    masked_solver_loop: bool = True  # fast_step: the solver loop as opt.iterations masked iterations (False: MJX's)
-    unroll_line_search: bool = True  # fast_step: with masked_solver_loop, unroll MJX's line-search scan (GPU: 16 %
-    # faster at batch 4725; CPU: 1.6x slower, so sweep.prepare turns it off there)
-    static_gathers: bool = False  # fast_step: MJX's small trace-time gathers as static slices (CPU: 1.2x slower;
-    # H100: 1.05x faster at batch 262 144 but 5-7 % slower at 4725 and 65 536, 2-4 s more compile; so off everywhere)
+    record: tuple[str, ...] = ()  # robot signals returned per step besides the height (e.g. the cases' pitch)
+    snapshot_steps: tuple[int, ...] = ()  # return qpos after this many physics steps
+    unroll: int = 1  # physics steps per scan iteration (a GPU launch-overhead knob)
+    fast: FastOptions | None = FastOptions()  # fast_step substitutions (None: plain MJX)
 
 
 class RunOutput(NamedTuple):
-    heights: jax.Array  # (n_steps,) hip height at t_j = (j+1)·dt (m)
+    heights: jax.Array  # (n_steps,) height at t_j = (j+1)·dt (m)
     acc: Accumulators  # running reductions over the run
+    records: dict[str, jax.Array]  # signal -> (n_steps,), the spec's `record`
+    snapshots: jax.Array  # (len(snapshot_steps), nq) qpos
 
 
-def rollout(model: mjx.Model, data0: mjx.Data, params: LegParams, spec: RunSpec) -> RunOutput:
-    """Drop the leg from `data0`; return its hip-height trajectory and accumulators (see `run_metrics`)."""
+def knee_torques(params: RunParams, ctrl: ControllerState, q: jax.Array) -> tuple[ControllerState, MotorOutput, jax.Array]:
+    """Controller stage for the K knee angles `q` (K,): the per-knee controller states, the motor output and
+    the total knee torque (spring + motor) to apply this step."""
+    ctrl, motor = jax.vmap(controller_step, in_axes=(None, 0, 0))(params.control, ctrl, q)
+    return ctrl, motor, -params.k_passive * (q - params.control.q_ref) + motor.torque
+
+
+def initial_carry(spec: RunSpec, qpos0: jax.Array) -> tuple[ControllerState, Accumulators]:
+    """Controller and accumulator state at release (qpos0 (nq,))."""
+    lay, robot = spec.layout, spec.robot
+    ctrl = jax.vmap(lambda q: controller_init(spec.history_len, q))(qpos0[np.array(lay.knee_qpos)])
+    sig = robot.signals(lay, qpos0)
+    extra = {t.metric: reduce_init(t.reduce, t.window, sig[t.signal]) for t in robot.tracked}
+    return ctrl, accumulators_init(qpos0[lay.height_qpos], lay.n_knees, extra)
+
+
+def observe(spec: RunSpec, acc: Accumulators, qpos: jax.Array, qvel: jax.Array, grf: jax.Array, motor: MotorOutput,
+            ok: jax.Array) -> tuple[Accumulators, jax.Array, dict[str, jax.Array]]:
+    """Metrics stage of one step from the (frozen) state: accumulators, the height and the recorded signals."""
+    lay, robot = spec.layout, spec.robot
+    sig = robot.signals(lay, qpos)
+    in_final = acc.step >= spec.n_steps - spec.final_steps  # acc.step: 0-based index of the step just taken
+    extra = {t.metric: (reduce_step(t.reduce, acc.extra[t.metric], sig[t.signal]) if t.window == "run" else
+                        jnp.where(in_final, reduce_step(t.reduce, acc.extra[t.metric], sig[t.signal]),
+                                  acc.extra[t.metric])) for t in robot.tracked}
+    height = qpos[lay.height_qpos]
+    acc = accumulate(acc, height=height, grf=grf, torque=motor.torque, knee_vel=qvel[np.array(lay.knee_dof)],
+                     active=motor.active, saturated=motor.saturated, ok=ok, extra=extra, dt=spec.dt)
+    return acc, height, {k: sig[k] for k in spec.record}
+
+
+def physics_step(model: mjx.Model, data: mjx.Data, spec: RunSpec) -> mjx.Data:
+    """One MJX step with the spec's fast_step substitutions baked into the trace."""
+    fast = spec.fast and dataclasses.replace(spec.fast, solver_iterations=spec.fast.solver_iterations
+                                             or int(model.opt.iterations))
+    with fast_step(fast):
+        return mjx.step(model, data)
+
+
+def rollout(model: mjx.Model, data0: mjx.Data, params: RunParams, spec: RunSpec) -> RunOutput:
+    """Drop the robot from `data0` (its height signal replaced by `params.drop_height`) for spec.n_steps steps."""
     lay = spec.layout
-    q_ref = params.control.q_ref
-    iterations = model.opt.iterations if spec.masked_solver_loop else None  # static: fast_step's masked loop length
+    kq, kd = np.array(lay.knee_qpos), np.array(lay.knee_dof)
+    data0 = data0.replace(qpos=data0.qpos.at[lay.height_qpos].set(params.drop_height))
 
-    def physics_step(carry, _):
-        data, ctrl, acc = carry
-        q = data.qpos[lay.knee_qpos]
+    def step(carry, _):
+        data, ctrl, acc, snaps = carry
         with jax.named_scope("controller"):
-            ctrl, motor = controller_step(params.control, ctrl, q)
-        spring = -params.k_passive * (q - q_ref)
-        applied = data.qfrc_applied.at[lay.knee_dof].set(spring + motor.torque)
-        with jax.named_scope("physics"), fast_step(spec.unrolled_cholesky, iterations, spec.unroll_line_search,
-                                                          spec.static_gathers):
-            stepped = mjx.step(model, data.replace(qfrc_applied=applied))
+            ctrl, motor, tau = knee_torques(params, ctrl, data.qpos[kq])
+        with jax.named_scope("physics"):
+            stepped = physics_step(model, data.replace(qfrc_applied=data.qfrc_applied.at[kd].set(tau)), spec)
         ok = (jnp.all(jnp.isfinite(stepped.qpos)) & jnp.all(jnp.isfinite(stepped.qvel))
               & jnp.all(jnp.abs(stepped.qvel) < MAX_SPEED))
-        frozen = (acc.diverged_step >= 0) | ~ok
         # Freeze a diverged run at its last finite state, so NaNs never reach its metrics or the solver. Only the
         # state is selected (the next step recomputes everything else from it): far less memory traffic per step.
-        keep = lambda old, new: jnp.where(frozen, old, new)
-        data = stepped.replace(**{f: keep(getattr(data, f), getattr(stepped, f)) for f in STATE_FIELDS})
-        height = data.qpos[lay.rail_qpos]
+        frozen = (acc.diverged_step >= 0) | ~ok
+        data = stepped.replace(**{f: jnp.where(frozen, getattr(data, f), getattr(stepped, f)) for f in STATE_FIELDS})
         with jax.named_scope("metrics"):
-            acc = accumulate(acc, height=height, grf=data.qfrc_constraint[lay.rail_dof], torque=motor.torque,
-                             knee_vel=data.qvel[lay.knee_dof], active=motor.active, saturated=motor.saturated,
-                             dt=spec.dt)
-            acc = acc._replace(diverged_step=jnp.where((acc.diverged_step < 0) & ~ok, ctrl.step, acc.diverged_step))
-        return (data, ctrl, acc), height
+            acc, height, rec = observe(spec, acc, data.qpos, data.qvel, data.qfrc_constraint[lay.height_dof], motor,
+                                       ok)
+        snaps = jnp.stack([jnp.where(acc.step == s, data.qpos, snaps[k]) for k, s in enumerate(spec.snapshot_steps)]) \
+            if spec.snapshot_steps else snaps
+        return (data, ctrl, acc, snaps), (height, rec)
 
-    ctrl0 = controller_init(spec.history_len, data0.qpos[lay.knee_qpos])
-    acc0: Accumulators = accumulators_init(data0.qpos[lay.rail_qpos])
-    (_, _, acc), heights = jax.lax.scan(physics_step, (data0, ctrl0, acc0), None, length=spec.n_steps,
-                                        unroll=spec.unroll)
-    return RunOutput(heights=heights, acc=acc)
+    ctrl0, acc0 = initial_carry(spec, data0.qpos)
+    snaps0 = jnp.broadcast_to(data0.qpos, (len(spec.snapshot_steps), data0.qpos.shape[0]))
+    (_, _, acc, snaps), (heights, records) = jax.lax.scan(step, (data0, ctrl0, acc0, snaps0), None,
+                                                          length=spec.n_steps, unroll=spec.unroll)
+    return RunOutput(heights=heights, acc=acc, records=records, snapshots=snaps)
 
 
 def run_metrics(out: RunOutput, criteria: Criteria, spec: RunSpec) -> dict[str, jax.Array]:
-    """The metrics (metrics.METRICS) of one run against the verdict criteria."""
-    return summarize(out.heights, out.acc, criteria, dt=spec.dt, final_steps=spec.final_steps,
-                     leg_length=spec.layout.leg_length_m, foot_radius=spec.layout.foot_radius_m)
+    """Every metric of one run (metrics.METRICS and the robot's extras) against the verdict criteria."""
+    lay, robot = spec.layout, spec.robot
+    metrics, failed = summarize(out.heights, out.acc, criteria, dt=spec.dt, final_steps=spec.final_steps,
+                                leg_length=lay.leg_length_m, foot_radius=lay.foot_radius_m)
+    metrics |= out.acc.extra
+    flags = robot.failures(lay, metrics, criteria.thresholds)
+    metrics |= flags
+    failed |= {rule.status: flags[rule.metric] for rule in robot.failure_rules}
+    status = status_of(failed)
+    return metrics | {"status": status, "viable": status == 0}

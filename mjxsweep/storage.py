@@ -1,12 +1,13 @@
 """HDF5 results: a `.partial` file written chunk by chunk, then the finished file, renamed into place atomically.
 
-Finished file layout (opens with `xarray.open_dataset(path, engine="h5netcdf")`):
-  axis datasets `lam`, `delay_s`, `freq_hz`, `duty` (HDF5 dimension scales);
-  one dataset per metric, shape (lam, delay, freq, duty), with `units` and `description` attributes;
-  group `reference` (λ = 1 run: its metrics as attributes, with `verdict_reference_m`, the final height the
-  verdicts were scored against, and its hip heights) and group `trajectories` (decimated hip heights of selected
-  configurations);
-  root attributes: config (JSON), versions, device, timings, start/end time, git commit.
+Finished file layout, the same for every robot (opens with `xarray.open_dataset(path, engine="h5netcdf")`):
+  axis datasets `lam`, `delay_s`, `freq_hz`, `duty` (and `drop_height_m`, `k_total` when swept; HDF5 dimension
+  scales); one dataset per metric of the grid's shape, with `units` and `description` attributes;
+  group `reference` (the λ = 1 pre-pass, when the band is relative: one dataset per metric of shape (n_refs,),
+  with `verdict_reference_m`, the final height the verdicts were scored against, `drop_height_m`, `k_total`, the
+  decimated heights `hip_height_m` (n_refs, T), and the first reference's metrics as attributes) and group
+  `trajectories` (decimated heights of selected configurations);
+  root attributes: robot, config (JSON), versions, device, timings, start/end time, git commit.
 """
 
 from __future__ import annotations
@@ -15,6 +16,7 @@ import datetime
 import hashlib
 import json
 import os
+import platform
 import subprocess
 from importlib import metadata
 from pathlib import Path
@@ -23,13 +25,12 @@ from typing import Any
 import h5py
 import numpy as np
 
-from .config import SweepConfig
-from .grid import axis_values
+from .config import SweepConfig, make_config
+from .grid import AXIS_UNITS, STORED, axis_values, shard_range
 from .metrics import METRICS, STATUS_TABLE
+from .robots import Robot, get_robot
 
-FORMAT = "mjxsweep.leg_sweep/1"
-AXIS_UNITS = {"lam": "1", "delay_s": "s", "freq_hz": "Hz", "duty": "1"}
-DIMS = ("lam", "delay_s", "freq_hz", "duty")
+FORMAT = "mjxsweep.leg_sweep/1"  # the name dates from the leg; every robot's sweep file has this layout
 
 
 class StorageError(RuntimeError):
@@ -54,7 +55,6 @@ def versions() -> dict[str, str]:
             out[pkg] = metadata.version(pkg)
         except metadata.PackageNotFoundError:
             out[pkg] = "not installed"
-    import platform
     out["python"] = platform.python_version()
     return out
 
@@ -107,8 +107,10 @@ def describe_file(path: Path) -> str:
 class PartialWriter:
     """The `.partial` file of a running sweep: flat metric datasets, a `done` mask, the reference, trajectories."""
 
-    def __init__(self, path: Path, config: SweepConfig, *, resume: bool, shard: tuple[int, int] | None = None):
+    def __init__(self, path: Path, config: SweepConfig, *, resume: bool, shard: tuple[int, int] | None = None,
+                 robot: Robot | None = None):
         self.path = Path(path)
+        self.robot = robot
         self.partial = partial_path(self.path)
         self.config = config
         self.shard = shard
@@ -152,19 +154,13 @@ class PartialWriter:
 
     @property
     def reference(self) -> dict[str, Any] | None:
-        if "reference" not in self.fh:
-            return None
-        g = self.fh["reference"]
-        return {"metrics": {k: g.attrs[k].item() if hasattr(g.attrs[k], "item") else g.attrs[k] for k in g.attrs},
-                "heights": g["hip_height_m"][...]}
+        """The λ = 1 pre-pass: {"metrics": name -> (n_refs,), "heights": (n_refs, T)}, or None."""
+        return _read_reference(self.fh)
 
-    def write_reference(self, metrics: dict[str, np.ndarray], heights: np.ndarray) -> None:
-        g = self.fh.require_group("reference")
-        for k, v in metrics.items():
-            g.attrs[k] = np.asarray(v).reshape(-1)[0]
-        if "hip_height_m" in g:
-            del g["hip_height_m"]
-        g.create_dataset("hip_height_m", data=np.asarray(heights, np.float32))
+    def write_references(self, metrics: dict[str, np.ndarray], heights: np.ndarray) -> None:
+        if "reference" in self.fh:
+            del self.fh["reference"]
+        _write_reference(self.fh, {"metrics": metrics, "heights": heights})
         self.fh.flush()
 
     def write_chunk(self, start: int, stop: int, metrics: dict[str, np.ndarray], trajectories: dict[int, np.ndarray]) -> None:
@@ -184,12 +180,13 @@ class PartialWriter:
         self.fh.flush()
 
     def read_all(self) -> tuple[dict[str, np.ndarray], dict[int, np.ndarray]]:
-        metrics = {k: self.fh["metrics"][k][...] for k in METRICS if k in self.fh["metrics"]}
+        metrics = {k: v[...] for k, v in self.fh["metrics"].items()}
         traj = {int(k): v[...] for k, v in self.fh["trajectories"].items()}
         return metrics, traj
 
     def close(self) -> None:
-        self.fh.close()
+        if self.fh.id.valid:
+            self.fh.close()
 
     def finalize(self, attrs: dict[str, Any], traj_dt_s: float, out_path: Path | None = None,
                  contents: tuple[dict, dict] | None = None) -> Path:
@@ -206,14 +203,12 @@ class PartialWriter:
         attrs = {"start_time": self.fh.attrs["start_time"], **attrs}
         self.close()
         target = Path(out_path or self.path)
-        write_results(target, self.config, metrics, ref, traj, traj_dt_s, attrs)
+        write_results(target, self.config, metrics, ref, traj, traj_dt_s, attrs, robot=self.robot)
         self.partial.unlink()
         return target
 
 
     def _finalize_shard(self, attrs: dict[str, Any], traj_dt_s: float, target: Path) -> Path:
-        from .sweep import shard_range
-
         lo, hi = shard_range(self.config.n_configs, self.shard)
         if not self.done[lo:hi].all():
             raise StorageError(f"{self.partial}: shard {self.shard[0]}/{self.shard[1]} is not complete")
@@ -247,8 +242,7 @@ def merge_shards(paths: list[str | Path], out: str | Path, force: bool = False) 
         if kind != "an mjxsweep shard file":
             raise StorageError(f"merge: {path} is {kind}, not an mjxsweep shard file")
         with h5py.File(path, "r") as fh:
-            cfg = SweepConfig(**{k: tuple(v) if isinstance(v, list) else v
-                                 for k, v in json.loads(fh.attrs["config"]).items()})
+            cfg = config_from_json(fh.attrs["config"])
             i, n = map(int, str(fh.attrs["shard"]).split("/"))
             if config is None:
                 config, count = cfg, n
@@ -263,15 +257,13 @@ def merge_shards(paths: list[str | Path], out: str | Path, force: bool = False) 
             done = fh["done"][...]
             if (done & covered).any():
                 raise StorageError(f"merge: {path} overlaps another shard")
-            for k in METRICS:
-                if k in fh["metrics"]:
-                    arr = metrics.setdefault(k, np.zeros(cfg.n_configs, fh["metrics"][k].dtype))
-                    arr[done] = fh["metrics"][k][...][done]
+            for k, ds in fh["metrics"].items():
+                arr = metrics.setdefault(k, np.zeros(cfg.n_configs, ds.dtype))
+                arr[done] = ds[...][done]
             covered |= done
             traj.update({int(k): v[...] for k, v in fh["trajectories"].items()})
-            if reference is None and "reference" in fh:
-                g = fh["reference"]
-                reference = {"metrics": {k: g.attrs[k] for k in g.attrs}, "heights": g["hip_height_m"][...]}
+            if reference is None:
+                reference = _read_reference(fh)
             traj_dt = float(fh.attrs["traj_dt_s"])
             times.append({"shard": f"{i}/{n}", "device": fh.attrs.get("device", ""),
                           "timings": json.loads(fh.attrs.get("timings", "{}"))})
@@ -324,27 +316,58 @@ def write_gridded(path: Path, fmt: str, axes: dict[str, np.ndarray], axis_units:
 
 
 def write_results(path: Path, config: SweepConfig, metrics: dict[str, np.ndarray], reference: dict[str, Any] | None,
-                  trajectories: dict[int, np.ndarray], traj_dt_s: float, attrs: dict[str, Any]) -> Path:
+                  trajectories: dict[int, np.ndarray], traj_dt_s: float, attrs: dict[str, Any],
+                  robot: Robot | None = None) -> Path:
     """Write a finished leg-sweep file (layout: module docstring) atomically."""
     axes = axis_values(config)
+    dims = tuple(axes)
 
     def groups(fh) -> None:
         if reference is not None:
-            g = fh.create_group("reference")
-            for k, v in reference["metrics"].items():
-                g.attrs[k] = v
-            g.create_dataset("hip_height_m", data=np.asarray(reference["heights"], np.float32))
+            _write_reference(fh, reference)
         if trajectories:
             idx = np.array(sorted(trajectories), dtype=np.int64)
             g = fh.create_group("trajectories")
             g.attrs["dt_s"] = traj_dt_s
             g.create_dataset("flat_index", data=idx)
-            for name, sub in zip(DIMS, np.unravel_index(idx, config.grid_shape)):
+            for name, sub in zip(dims, np.unravel_index(idx, config.grid_shape)):
                 g.create_dataset(name, data=axes[name][sub])
             g.create_dataset("hip_height_m", data=np.stack([trajectories[i] for i in idx]).astype(np.float32))
 
-    return write_gridded(path, FORMAT, {n: axes[n] for n in DIMS}, AXIS_UNITS, metrics, METRICS, STATUS_TABLE,
-                         config.to_dict(), {"config_digest": config_digest(config), **attrs}, extra=groups)
+    specs = metric_specs(robot or get_robot(config.robot))
+    return write_gridded(path, FORMAT, axes, AXIS_UNITS, metrics, specs, STATUS_TABLE,
+                         config.to_dict(), {"config_digest": config_digest(config), "robot": config.robot, **attrs},
+                         extra=groups)
+
+
+def metric_specs(robot: Robot) -> dict[str, tuple[str, str]]:
+    """name -> (units, description) of every metric of a robot: METRICS, with the robot's extras before status."""
+    extra = {t.metric: (t.units, t.description) for t in robot.tracked} | {
+        r.metric: ("1", r.description) for r in robot.failure_rules}
+    return {k: v for k, v in METRICS.items() if k not in ("status", "viable")} | extra | {
+        k: METRICS[k] for k in ("status", "viable")}
+
+
+def config_from_json(text: str) -> SweepConfig:
+    """The SweepConfig stored in a file's `config` attribute."""
+    return make_config(json.loads(text))
+
+
+def _write_reference(fh, reference: dict[str, Any]) -> None:
+    g = fh.create_group("reference")
+    for k, v in reference["metrics"].items():
+        v = np.atleast_1d(np.asarray(v))
+        g.create_dataset(k, data=v)
+        g.attrs[k] = v[0]
+    heights = np.asarray(reference["heights"], np.float32)
+    g.create_dataset("hip_height_m", data=heights.reshape(-1, heights.shape[-1]))
+
+
+def _read_reference(fh) -> dict[str, Any] | None:
+    if "reference" not in fh:
+        return None
+    g = fh["reference"]
+    return {"metrics": {k: g[k][...] for k in g if k != "hip_height_m"}, "heights": g["hip_height_m"][...]}
 
 
 def read_results(path: str | Path) -> dict[str, Any]:
@@ -357,12 +380,16 @@ def read_results(path: str | Path) -> dict[str, Any]:
         hint = "; join shards with `mjxsweep merge`" if "shard" in kind else ""
         raise StorageError(f"file: {path} is {kind}, not a finished mjxsweep sweep{hint}")
     with h5py.File(path, "r") as fh:
-        out: dict[str, Any] = {"axes": {n: fh[n][...] for n in DIMS},
-                               "metrics": {n: fh[n][...] for n in METRICS if n in fh},
-                               "attrs": {k: (v.decode() if isinstance(v, bytes) else v) for k, v in fh.attrs.items()}}
-        out["config"] = json.loads(out["attrs"]["config"])
-        if "reference" in fh:
-            out["reference"] = {"metrics": dict(fh["reference"].attrs), "heights": fh["reference/hip_height_m"][...]}
+        attrs = {k: (v.decode() if isinstance(v, bytes) else v) for k, v in fh.attrs.items()}
+        dims = [STORED.get(a, a) for a in config_from_json(attrs["config"]).dims]
+        out: dict[str, Any] = {"axes": {n: fh[n][...] for n in dims},
+                               "metrics": {n: ds[...] for n, ds in fh.items()
+                                           if isinstance(ds, h5py.Dataset) and n not in dims},
+                               "attrs": attrs, "config": json.loads(attrs["config"])}
+        ref = _read_reference(fh)
+        if ref is not None:  # the first reference, as plots and reports use it
+            out["reference"] = {"metrics": {k: v[0].item() for k, v in ref["metrics"].items()},
+                                "heights": ref["heights"][0], "all": ref}
         if "trajectories" in fh:
             g = fh["trajectories"]
             out["trajectories"] = {k: g[k][...] for k in g} | {"dt_s": float(g.attrs["dt_s"])}

@@ -1,7 +1,11 @@
-"""The sweep: chunk plan, one jit(vmap(rollout)) per chunk size, the λ = 1 reference, results per chunk.
+"""The sweep engine, the same for every robot: plan -> chunks -> compiled program (or MuJoCo C) -> on-device
+summary -> host results, streamed to storage.
 
-The λ = 1 reference run rides along as row 0 of the first chunk, so it costs no extra compile: each chunk
-is simulated first (hip trajectories stay on the device), then summarised against the reference.
+A plan covers a flat batch of configurations (a product grid, a shard of one, or any list of points). When the
+verdict's settling band is relative to the λ = 1 reference (`settle_band_m = 0`), the plan starts with a
+reference pre-pass: one λ = 1 run per distinct (drop height, K_total). Those runs are the plan's first rows, so
+they share the chunk program (no extra compile); the chunk that holds them is summarised once to read the
+reference heights, then again against them. Every other chunk receives the reference heights as an input.
 """
 
 from __future__ import annotations
@@ -10,6 +14,7 @@ import dataclasses
 import functools
 import math
 import os
+import platform
 import time
 from pathlib import Path
 from typing import Iterator, NamedTuple
@@ -18,97 +23,91 @@ import jax
 import jax.numpy as jnp
 import mujoco
 import numpy as np
+from tqdm import tqdm
 
 from ._mjx import mjx
-from .config import SweepConfig
+from .config import ConfigError, SweepConfig
 from .controller import ControlParams
-from .grid import FlatGrid, flat_grid, run_starts
-from .metrics import Criteria
-from .model import LegLayout, initial_qpos, leg_layout, load_model
+from .fast_step import FastOptions
+from .grid import FlatGrid, flat_grid, points, run_starts, shard_range
+from .metrics import Accumulators, Criteria
+from .native import NativeBackend, native_model
 from .program_cache import cache_dir as program_cache_dir, compiled_program, model_bytes
-from .rollout import LegParams, RunOutput, RunSpec, rollout, run_metrics
+from .robots import Robot, get_robot
+from .rollout import RunOutput, RunParams, RunSpec, rollout, run_metrics
+from .storage import PartialWriter, StorageError, check_writable, partial_path
 
 BACKENDS = ("mjx", "native")
-REFERENCE_KEY = "verdict_reference_m"  # stored with the reference: the final height (m) the verdicts were scored against
+REFERENCE_KEY = "verdict_reference_m"  # stored with each reference: the final height (m) the verdicts used
 MAX_TRAJ_PER_CHUNK = 64  # static number of trajectory rows a chunk can return
-TRAJ_STRIDE = RunSpec.traj_stride  # kept trajectories are decimated to every 10th physics step
-CPU_MAX_CHUNK = 8192
-GPU_MAX_CHUNK = 65_536  # the fastest chunk measured on an H100: 9.8·10⁷ cfg-steps/s, 8.4·10⁷ at 262 144 and 524 288
-# (BENCHMARKS.md; MJX's com_pos gather costs 78 µs per step at 65 536 rows and 700 µs at 262 144)
+TRAJ_STRIDE = 10  # kept trajectories are decimated to every 10th physics step
+PYTREES = (RunParams, ControlParams, RunOutput, Accumulators, Criteria)  # for the program cache's serialisation
+
+
+# ------------------------------------------------------------------------------------------ host preparation
 
 
 @dataclasses.dataclass(frozen=True)
 class Simulator:
-    """Host-side preparation of one model for a given config: the MJX model, release state and static spec."""
+    """One robot prepared for a config: the compiled MuJoCo model, its release state and the static spec."""
 
     mj_model: mujoco.MjModel
-    model: mjx.Model
-    data0: mjx.Data
-    layout: LegLayout
+    qpos0: np.ndarray
     spec: RunSpec
 
 
-def prepare(config: SweepConfig, history_len: int, device: jax.Device | None = None) -> Simulator:
-    """Load and place the model; the release pose has the knee at the spring's rest angle."""
-    mj_model = load_model(config.model or None, timestep_s=config.timestep_s)
-    layout = leg_layout(mj_model)
-    mj_data = mujoco.MjData(mj_model)
-    mj_data.qpos[:] = initial_qpos(mj_model, layout, config.drop_height_m, math.radians(config.knee_rest_deg))
-    mujoco.mj_forward(mj_model, mj_data)
-    model = mjx.put_model(mj_model, device=device)
-    data0 = mjx.put_data(mj_model, mj_data, device=device)
-    platform = (device or jax.devices()[0]).platform
-    spec = RunSpec(layout=layout, n_steps=config.n_steps, history_len=history_len,
+def prepare(config: SweepConfig, robot: Robot, history_len: int, platform_name: str = "cpu", *, native: bool = False,
+            record: tuple[str, ...] = (), snapshot_steps: tuple[int, ...] = (), traj_stride: int = TRAJ_STRIDE
+            ) -> Simulator:
+    """Load the robot's model (for MJX, or with MuJoCo C's sensors), resolve its layout, check that its feet start
+    above the floor, and build the release state (knees at the spring's rest angle) and the static spec."""
+    mj_model = native_model(robot, config.model or None, config.timestep_s) if native else \
+        robot.load(config.model or None, timestep_s=config.timestep_s)
+    layout = robot.layout(mj_model)
+    q_ref = math.radians(config.knee_rest_deg)
+    lowest = layout.standing_height(q_ref)
+    if min(config.drop_height_m) < lowest:
+        raise ConfigError(f"drop_height_m: {min(config.drop_height_m)!r} is out of range; allowed: {lowest:.3f} .. "
+                          f"10 m (the {robot.name}'s feet must start above the floor)")
+    qpos0 = robot.release_qpos(mj_model, layout, config.drop_height_m[0], q_ref)
+    spec = RunSpec(robot=robot, layout=layout, n_steps=config.n_steps, history_len=history_len,
                    final_steps=max(1, int(round(config.final_window_s / config.timestep_s))), dt=config.timestep_s,
-                   unroll_line_search=platform != "cpu")
-    return Simulator(mj_model=mj_model, model=model, data0=data0, layout=layout, spec=spec)
+                   record=record, snapshot_steps=snapshot_steps,
+                   fast=FastOptions(unroll_line_search=platform_name != "cpu"))  # CPU: 1.6x slower unrolled
+    return Simulator(mj_model=mj_model, qpos0=qpos0, spec=spec)
 
 
-def leg_params(config: SweepConfig, lam: np.ndarray, delay: np.ndarray, period: np.ndarray, on: np.ndarray) -> LegParams:
-    """Per-configuration parameters (arrays of shape (batch,)) for the traced rollout."""
-    lam = np.asarray(lam, np.float32)
-    f32 = lambda x: jnp.asarray(np.broadcast_to(np.float32(x), lam.shape))
-    return LegParams(
-        k_passive=jnp.asarray(lam * np.float32(config.k_total)),
-        control=ControlParams(k_active=jnp.asarray((1.0 - lam) * np.float32(config.k_total)),
-                              q_ref=f32(math.radians(config.knee_rest_deg)),
-                              delay_steps=jnp.asarray(delay, jnp.int32), period_steps=jnp.asarray(period, jnp.int32),
-                              on_steps=jnp.asarray(on, jnp.int32), torque_limit=f32(config.torque_limit_nm)))
+def run_params(config: SweepConfig, grid: FlatGrid) -> RunParams:
+    """Traced parameters (leaves of shape (n,)) of a flat batch."""
+    lam, k = grid.lam.astype(np.float32), grid.k_total.astype(np.float32)
+    full = lambda x: jnp.asarray(np.full(lam.shape, x, np.float32))
+    return RunParams(
+        k_passive=jnp.asarray(lam * k),
+        control=ControlParams(k_active=jnp.asarray((1.0 - lam) * k), q_ref=full(math.radians(config.knee_rest_deg)),
+                              delay_steps=jnp.asarray(grid.delay_steps, jnp.int32),
+                              period_steps=jnp.asarray(grid.period_steps, jnp.int32),
+                              on_steps=jnp.asarray(grid.on_steps, jnp.int32), torque_limit=full(config.torque_limit_nm)),
+        drop_height=jnp.asarray(grid.drop_height_m, jnp.float32))
 
 
-@functools.partial(jax.jit, static_argnames=("spec",))
-def simulate_chunk(model: mjx.Model, data0: mjx.Data, params: LegParams, spec: RunSpec) -> RunOutput:
-    """Run a batch of configurations (params leaves of shape (batch,)); the outputs stay on the device."""
+def simulate_chunk(model: mjx.Model, data0: mjx.Data, params: RunParams, spec: RunSpec) -> RunOutput:
+    """A batch of configurations (params leaves of shape (batch,)); the outputs stay on the device."""
     return jax.vmap(rollout, in_axes=(None, None, 0, None))(model, data0, params, spec)
 
 
-class Verdict(NamedTuple):
-    """The inputs of the verdict (host scalars or traced float32; changing them does not recompile)."""
-
-    settle_band: float  # half-width of the settling band, fraction of (drop height − reference final height)
-    drop_height_m: float
-    max_settling_s: float
-    min_final_height_m: float
-    reference_final_m: float  # final hip height of the λ = 1 reference; NaN: take it from row 0 of this chunk
+def summarize_chunk(out: RunOutput, criteria: Criteria, traj_rows: jax.Array, spec: RunSpec, stride: int):
+    """Metrics of a simulated chunk against `criteria` (band_m per row, (chunk,)) and the decimated heights of
+    rows `traj_rows` (S,). On the device: no eager operation, so nothing to compile besides this."""
+    metrics = jax.vmap(run_metrics, in_axes=(0, Criteria(0, None, None, None), None))(out, criteria, spec)
+    return metrics, out.heights[traj_rows][:, stride - 1::stride]
 
 
-@functools.partial(jax.jit, static_argnames=("spec",))
-def summarize_chunk(out: RunOutput, verdict: Verdict, traj_rows: jax.Array, spec: RunSpec):
-    """Metrics of a simulated chunk, the decimated hip trajectories of rows `traj_rows` (S,), and the reference's
-    final height (m) that the verdict used. Everything on the device: no eager operation, so nothing to compile."""
-    own = jnp.mean(out.heights[0, -spec.final_steps:])
-    reference = jnp.where(jnp.isnan(verdict.reference_final_m), own, verdict.reference_final_m)
-    criteria = Criteria(band_m=verdict.settle_band * (verdict.drop_height_m - reference),
-                        max_settling_s=jnp.float32(verdict.max_settling_s),
-                        min_final_height_m=jnp.float32(verdict.min_final_height_m))
-    metrics = jax.vmap(run_metrics, in_axes=(0, None, None))(out, criteria, spec)
-    traj = out.heights[traj_rows][:, spec.traj_stride - 1::spec.traj_stride]
-    return metrics, traj, reference
+# ------------------------------------------------------------------------------------------------------ plans
 
 
 @dataclasses.dataclass(frozen=True)
 class ChunkPlan:
-    """Fixed-size chunks over the extended row space: row 0 is the λ = 1 reference, row r ≥ 1 is grid config r − 1."""
+    """Fixed-size chunks over the plan's rows."""
 
     total_rows: int
     chunk_size: int
@@ -121,23 +120,22 @@ class ChunkPlan:
         return i * self.chunk_size, min((i + 1) * self.chunk_size, self.total_rows)
 
 
-def bytes_per_config(n_steps: int) -> int:
-    """Device memory per configuration in a chunk: the kept hip trajectory plus XLA's working set (measured 18.2 KB
-    in all at 2000 steps by `mjxsweep bench`, i.e. ≈ 10 KB besides the trajectory; 12 KB leaves a margin)."""
-    return 4 * n_steps + 12 * 1024
+def bytes_per_config(n_steps: int, robot: Robot) -> int:
+    """Device memory per configuration in a chunk: the kept height trajectory plus XLA's working set (the leg:
+    18.2 KB measured in all at 2000 steps by `mjxsweep bench`, ≈ 10 KB besides the trajectory; 12 KB is a margin)."""
+    return 4 * n_steps + robot.working_set_bytes
 
 
-def auto_chunk_limit(device: jax.Device, n_steps: int, per_config_bytes: int | None = None) -> int:
-    """Largest chunk for this device: on a GPU half its free memory over the bytes per configuration (default: the
-    leg's), on a CPU a fixed size that keeps the caches warm."""
+def auto_chunk_limit(device: jax.Device, n_steps: int, robot: Robot) -> int:
+    """Largest chunk for this device: on a GPU the robot's fastest chunk or half the free memory over the bytes per
+    configuration, whichever is smaller; on a CPU the robot's fixed size that keeps the caches warm."""
     if device.platform == "cpu":
-        return CPU_MAX_CHUNK
-    per_config = per_config_bytes or bytes_per_config(n_steps)
+        return robot.cpu_chunk
     stats = device.memory_stats() or {}
     free = stats.get("bytes_limit", 0) - stats.get("bytes_in_use", 0)
     if free <= 0:
         return 16_384
-    return int(max(256, min(GPU_MAX_CHUNK, 0.5 * free // per_config)))
+    return int(max(256, min(robot.gpu_chunk, 0.5 * free // bytes_per_config(n_steps, robot))))
 
 
 def chunk_plan(total_rows: int, chunk: int, limit: int, multiple: int = 1) -> ChunkPlan:
@@ -164,42 +162,90 @@ def _bucket(n: int) -> int:
 
 @dataclasses.dataclass(frozen=True)
 class SweepPlan:
-    """What a sweep simulates: chunks over extended rows (row 0 = the λ = 1 reference, row r ≥ 1 = run r − 1 of
-    identical configurations, see grid.run_starts) of the flat range [lo, hi) of `grid`."""
+    """What a sweep simulates, as rows: first the reference pre-pass (row r < n_refs: reference r), then one row
+    per run of identical configurations (grid.run_starts) of the flat range [lo, hi) of `grid`."""
 
     grid: FlatGrid
     chunks: ChunkPlan
     run_starts: np.ndarray  # (n_runs,) flat index of each run's first configuration
     hi: int
+    refs: FlatGrid | None  # the λ = 1 reference runs (None: the band is absolute, no pre-pass)
+    ref_of: np.ndarray | None  # (n_configs,) reference of each configuration (None: all use reference 0)
+
+    @property
+    def n_refs(self) -> int:
+        return 0 if self.refs is None else self.refs.size
 
     @property
     def n_runs(self) -> int:
         return int(self.run_starts.shape[0])
 
     def flat_range(self, i: int) -> tuple[int, int]:
-        """Flat configurations [start, stop) that chunk i covers."""
+        """Flat configurations [start, stop) that chunk i covers (empty for a chunk of references only)."""
         start, stop = self.chunks.rows(i)
+        a, b = max(start - self.n_refs, 0), max(stop - self.n_refs, 0)
         edge = lambda run: int(self.run_starts[run]) if run < self.n_runs else self.hi
-        return edge(max(start - 1, 0)), edge(stop - 1)
+        return (edge(a), edge(b)) if b > a else (edge(a), edge(a))
 
     def run_of(self, flat: np.ndarray) -> np.ndarray:
         """Run index of flat configurations."""
         return np.searchsorted(self.run_starts, flat, side="right") - 1
 
+    def row_points(self, rows: np.ndarray) -> FlatGrid:
+        """The configurations of plan rows (references first)."""
+        runs = self.run_starts[np.clip(rows - self.n_refs, 0, self.n_runs - 1)] if self.n_runs else rows
+        grid = self.grid.take(runs)
+        if not self.n_refs:
+            return grid
+        refs = self.refs.take(np.clip(rows, 0, self.n_refs - 1))
+        is_ref = rows < self.n_refs
+        return FlatGrid(**{f.name: np.where(is_ref, getattr(refs, f.name), getattr(grid, f.name))
+                           for f in dataclasses.fields(FlatGrid)})
 
-def plan_for(config: SweepConfig, devices: list[jax.Device], flat_range: tuple[int, int] | None = None, *,
-             dedupe: bool = True) -> SweepPlan:
-    """The sweep plan of flat range [lo, hi) (default: the whole grid): with `dedupe`, one simulation per run of
-    identical neighbouring configurations, else one per configuration.
+    def references_of(self, rows: np.ndarray) -> np.ndarray:
+        """Reference index of plan rows (a reference row is its own)."""
+        is_ref = rows < self.n_refs
+        flat = self.run_starts[np.clip(rows - self.n_refs, 0, self.n_runs - 1)] if self.n_runs else rows
+        of = np.zeros_like(flat) if self.ref_of is None else self.ref_of[flat]
+        return np.where(is_ref, rows, of)
+
+
+def reference_pass(config: SweepConfig, grid: FlatGrid) -> tuple[FlatGrid | None, np.ndarray | None]:
+    """The λ = 1 runs the verdict needs: one per distinct (drop height, K_total) of the grid, and each
+    configuration's index among them (None when all share reference 0). None, None for an absolute band."""
+    if config.settle_band_m > 0:
+        return None, None
+    pairs = np.stack([grid.drop_height_m, grid.k_total.astype(np.float64)], axis=1)
+    if (pairs == pairs[:1]).all():
+        unique, ref_of = pairs[:1], None
+    else:
+        unique, ref_of = np.unique(pairs, axis=0, return_inverse=True)
+        ref_of = ref_of.reshape(-1).astype(np.int32)
+    n = unique.shape[0]
+    ones = np.ones(n, np.int32)
+    refs = FlatGrid(lam=np.ones(n, np.float32), delay_steps=np.zeros(n, np.int32), period_steps=ones, on_steps=ones,
+                    drop_height_m=unique[:, 0].copy(), k_total=unique[:, 1].astype(np.float32))
+    return refs, ref_of
+
+
+def make_plan(config: SweepConfig, robot: Robot, devices: list[jax.Device], grid: FlatGrid | None = None,
+              flat_range: tuple[int, int] | None = None, *, dedupe: bool = True) -> SweepPlan:
+    """The plan of flat range [lo, hi) (default: all) of `grid` (default: the config's product grid): with
+    `dedupe`, one simulation per run of identical neighbouring configurations, else one per configuration.
 
     With several devices the chunk is a multiple of their number and the memory limit applies per device.
     """
-    lo, hi = flat_range or (0, config.n_configs)
-    grid = flat_grid(config)
+    grid = flat_grid(config) if grid is None else grid
+    lo, hi = flat_range or (0, grid.size)
     starts = run_starts(grid, lo, hi) if dedupe else np.arange(lo, hi, dtype=np.int64)
-    limit = auto_chunk_limit(devices[0], config.n_steps) * len(devices)
-    return SweepPlan(grid=grid, chunks=chunk_plan(len(starts) + 1, config.chunk, limit, multiple=len(devices)),
-                     run_starts=starts, hi=hi)
+    refs, ref_of = reference_pass(config, grid)
+    limit = auto_chunk_limit(devices[0], config.n_steps, robot) * len(devices)
+    rows = len(starts) + (0 if refs is None else refs.size)
+    return SweepPlan(grid=grid, chunks=chunk_plan(rows, config.chunk, limit, multiple=len(devices)),
+                     run_starts=starts, hi=hi, refs=refs, ref_of=ref_of)
+
+
+# ---------------------------------------------------------------------------------------------- devices, backends
 
 
 def pick_devices(name: str | None, n_devices: int | None = None) -> list[jax.Device]:
@@ -207,95 +253,13 @@ def pick_devices(name: str | None, n_devices: int | None = None) -> list[jax.Dev
     try:
         devs = jax.devices() if name is None else jax.devices(name)
     except RuntimeError:
-        raise ValueError(f"device: no {name!r} device is visible to JAX (available: {jax.devices()[0].platform})") from None
+        raise ConfigError(f"device: no {name!r} device is visible to JAX (available: {jax.devices()[0].platform})") \
+            from None
     if n_devices is not None:
         if not 1 <= n_devices <= len(devs):
-            raise ValueError(f"n_devices: {n_devices} is out of range; allowed: 1 .. {len(devs)} ({devs[0].platform})")
+            raise ConfigError(f"n_devices: {n_devices} is out of range; allowed: 1 .. {len(devs)} ({devs[0].platform})")
         devs = devs[:n_devices]
     return devs
-
-
-def pick_device(name: str | None) -> jax.Device:
-    return pick_devices(name)[0]
-
-
-def default_trajectory_rows(config: SweepConfig) -> np.ndarray:
-    """Grid flat indices whose trajectories are kept: λ ≈ 0, .3, .5, .7, 1 × delay ≈ 0, 20, 40, 60 ms at the top rate and duty."""
-    near = lambda axis, targets: sorted({int(np.argmin(np.abs(np.asarray(axis) - t))) for t in targets})
-    il = near(config.lam, (0.0, 0.3, 0.5, 0.7, 1.0))
-    idl = near(config.delay_ms, (0.0, 20.0, 40.0, 60.0))
-    jf, jd = int(np.argmax(config.freq_hz)), int(np.argmax(config.duty))
-    return np.array([np.ravel_multi_index((a, b, jf, jd), config.grid_shape) for a in il for b in idl], dtype=np.int64)
-
-
-@dataclasses.dataclass
-class ChunkResult:
-    """Host copy of one finished chunk: grid flat indices [start, stop) and their metrics (each (stop − start,))."""
-
-    index: int
-    start: int
-    stop: int
-    metrics: dict[str, np.ndarray]
-    trajectories: dict[int, np.ndarray]  # grid flat index -> decimated hip heights (m)
-
-
-@dataclasses.dataclass
-class SweepResult:
-    config: SweepConfig
-    metrics: dict[str, np.ndarray]  # flat (n_configs,) arrays, C order over (lam, delay, freq, duty)
-    reference: dict[str, float]  # metrics of the λ = 1 reference run
-    reference_trajectory: np.ndarray  # decimated hip heights (m) of the reference
-    trajectories: dict[int, np.ndarray]
-    traj_dt_s: float
-    device: str
-    timings: dict[str, float]
-    chunk_size: int
-    backend: str = "mjx"
-
-
-def _grid_params(config: SweepConfig, grid: FlatGrid, rows: np.ndarray, run_starts: np.ndarray) -> LegParams:
-    """LegParams for extended rows: row 0 = the reference (λ = 1, no delay, every step), row r = the first
-    configuration of run r − 1."""
-    g = run_starts[np.maximum(rows - 1, 0)]
-    ref = rows == 0
-    return leg_params(config, np.where(ref, 1.0, grid.lam[g]), np.where(ref, 0, grid.delay_steps[g]),
-                      np.where(ref, 1, grid.period_steps[g]), np.where(ref, 1, grid.on_steps[g]))
-
-
-def make_backend(config: SweepConfig, plan: SweepPlan, backend: str, devices: list[jax.Device]):
-    """Callables `run` LegParams (chunk,) -> RunOutput and `summarize` (RunOutput, Verdict, rows) -> (metrics,
-    trajectories) for the chosen backend, and the static RunSpec.
-
-    'mjx' compiles both for the chunk size here (timed as compile); with several devices the configuration axis
-    is sharded over a 1-D mesh ('batch') and the model is replicated. 'native' runs MuJoCo C.
-    """
-    if backend == "native":
-        from .native import NativeBackend
-
-        native = NativeBackend(config, plan.grid.history_len)
-        return native, functools.partial(summarize_chunk, spec=native.spec), native.spec
-    sim = prepare(config, plan.grid.history_len, devices[0])
-    mesh = jax.sharding.Mesh(np.array(devices), ("batch",))
-    batch = jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec("batch"))
-    replicated = jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec())
-    model, data0 = jax.device_put((sim.model, sim.data0), replicated)
-    place = lambda params: jax.device_put(params, batch)
-    rows = np.arange(plan.chunks.chunk_size) % plan.chunks.total_rows
-    proto = place(_grid_params(config, plan.grid, rows, plan.run_starts))
-    verdict = Verdict(*(jax.ShapeDtypeStruct((), jnp.float32) for _ in Verdict._fields))
-    rows_shape = jax.ShapeDtypeStruct((MAX_TRAJ_PER_CHUNK,), jnp.int32)
-    directory = program_cache_dir()
-    if directory is not None and len(devices) == 1:  # exported programs on disk (program_cache): reruns skip tracing
-        leaves, treedef = jax.tree_util.tree_flatten((model, data0))
-        simulate = lambda leaves, p: simulate_chunk(*jax.tree_util.tree_unflatten(treedef, leaves), p, sim.spec)
-        where = dict(key_parts=(model_bytes(sim.mj_model), sim.spec, treedef), device=devices[0], directory=directory)
-        exe = compiled_program(simulate, (leaves, proto), name="leg-rollout", **where)
-        summarize = compiled_program(functools.partial(summarize_chunk, spec=sim.spec),
-                                     (exe.out_info, verdict, rows_shape), name="leg-summary", **where)
-        return (lambda params: exe(leaves, place(params))), summarize, sim.spec
-    exe = simulate_chunk.lower(model, data0, proto, sim.spec).compile()
-    summarize = summarize_chunk.lower(exe.out_info, verdict, rows_shape, sim.spec).compile()
-    return (lambda params: exe(model, data0, place(params))), summarize, sim.spec
 
 
 def resolve_backend(name: str | None, device: jax.Device) -> str:
@@ -303,214 +267,349 @@ def resolve_backend(name: str | None, device: jax.Device) -> str:
     if name in (None, "auto"):
         return "native" if device.platform == "cpu" else "mjx"
     if name not in BACKENDS:
-        raise ValueError(f"backend: {name!r} is not one of {', '.join(BACKENDS)}, auto")
+        raise ConfigError(f"backend: {name!r} is not one of {', '.join(BACKENDS)}, auto")
     if name == "native" and device.platform != "cpu":
-        raise ValueError("backend: 'native' (MuJoCo C) runs on the CPU; use --device cpu or --backend mjx")
+        raise ConfigError("backend: 'native' (MuJoCo C) runs on the CPU; use --device cpu or --backend mjx")
     return name
 
 
-def iter_chunks(config: SweepConfig, plan: SweepPlan, *, devices: list[jax.Device], traj_flat: np.ndarray,
-                skip: set[int] = frozenset(), reference_final_m: float | None = None, timings: dict | None = None,
-                backend: str = "mjx") -> Iterator[ChunkResult]:
-    """Simulate the configurations of `plan` (from `plan_for`) chunk by chunk, skipping chunk indices in `skip`.
+def describe_devices(devices: list[jax.Device]) -> str:
+    d = devices[0]
+    name = f"cpu ({platform.processor() or platform.machine()}, {os.cpu_count()} cores)" if d.platform == "cpu" \
+        else f"{d.platform} ({getattr(d, 'device_kind', '') or ''})"
+    return name + (f" x {len(devices)}" if len(devices) > 1 else "")
 
-    The reference is chunk 0's row 0; when chunk 0 is skipped (resume), `reference_final_m` must be given.
-    Chunk 0 also yields the reference as grid index −1. Yielded start/stop are grid flat indices. With MJX the next
-    chunk is dispatched before the previous one is summarised and handed over, so the device never waits for the
-    host (and an interrupted sweep loses at most the chunks in flight).
+
+class Backend(NamedTuple):
+    run: object  # (RunParams (chunk,), FlatGrid of the same rows) -> RunOutput
+    summarize: object  # (RunOutput, Criteria, traj rows) -> (metrics, trajectories)
+    spec: RunSpec
+    mj_model: mujoco.MjModel
+    pads: bool  # whether `run` needs exactly chunk_size rows (a compiled program) or takes any number
+
+
+def make_backend(config: SweepConfig, robot: Robot, plan: SweepPlan, backend: str, devices: list[jax.Device], *,
+                 record: tuple[str, ...] = (), snapshot_steps: tuple[int, ...] = (), stride: int = TRAJ_STRIDE
+                 ) -> Backend:
+    """The chosen backend for the plan's chunk size. 'mjx' compiles the simulation and the summary here (timed as
+    compile; through the on-disk program cache for one device); with several devices the configuration axis is
+    sharded over a 1-D mesh ('batch') and the model is replicated. 'native' runs MuJoCo C."""
+    kwargs = dict(record=record, snapshot_steps=snapshot_steps)
+    history = plan.grid.history_len if plan.refs is None else max(plan.grid.history_len, plan.refs.history_len)
+    size = plan.chunks.chunk_size
+    traj_shape = jax.ShapeDtypeStruct((MAX_TRAJ_PER_CHUNK,), jnp.int32)
+    criteria = Criteria(band_m=jax.ShapeDtypeStruct((size,), jnp.float32),
+                        max_settling_s=jax.ShapeDtypeStruct((), jnp.float32),
+                        min_final_height_m=jax.ShapeDtypeStruct((), jnp.float32),
+                        thresholds={k: jax.ShapeDtypeStruct((), jnp.float32) for k in robot.criteria_fields})
+    if backend == "native":
+        sim = prepare(config, robot, history, "cpu", native=True, **kwargs)
+        native = NativeBackend(sim.mj_model, sim.qpos0, sim.spec)
+        summarize = jax.jit(functools.partial(summarize_chunk, spec=sim.spec, stride=stride))
+        return Backend(native, summarize, sim.spec, sim.mj_model, pads=False)
+    sim = prepare(config, robot, history, devices[0].platform, **kwargs)
+    mj_data = mujoco.MjData(sim.mj_model)
+    mj_data.qpos[:] = sim.qpos0
+    mujoco.mj_forward(sim.mj_model, mj_data)
+    mesh = jax.sharding.Mesh(np.array(devices), ("batch",))
+    batch = jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec("batch"))
+    replicated = jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec())
+    model, data0 = jax.device_put((mjx.put_model(sim.mj_model), mjx.put_data(sim.mj_model, mj_data)), replicated)
+    place = lambda params: jax.device_put(params, batch)
+    proto = place(run_params(config, plan.row_points(np.arange(size) % plan.chunks.total_rows)))
+    summary = functools.partial(summarize_chunk, spec=sim.spec, stride=stride)
+    directory = program_cache_dir()
+    if directory is not None and len(devices) == 1:  # exported programs on disk (program_cache): reruns skip tracing
+        leaves, treedef = jax.tree_util.tree_flatten((model, data0))
+        simulate = lambda leaves, p: simulate_chunk(*jax.tree_util.tree_unflatten(treedef, leaves), p, sim.spec)
+        where = dict(key_parts=(model_bytes(sim.mj_model), sim.spec, treedef, stride), device=devices[0],
+                     directory=directory, pytrees=PYTREES)
+        exe = compiled_program(simulate, (leaves, proto), name=f"{robot.name}-rollout", **where)
+        summarize = compiled_program(summary, (exe.out_info, criteria, traj_shape), name=f"{robot.name}-summary",
+                                     **where)
+        return Backend(lambda params, _: exe(leaves, place(params)), summarize, sim.spec, sim.mj_model, pads=True)
+    simulate = jax.jit(simulate_chunk, static_argnames=("spec",))
+    exe = simulate.lower(model, data0, proto, sim.spec).compile()
+    summarize = jax.jit(summary).lower(exe.out_info, criteria, traj_shape).compile()
+    return Backend(lambda params, _: exe(model, data0, place(params)), summarize, sim.spec, sim.mj_model, pads=True)
+
+
+# ---------------------------------------------------------------------------------------------------- chunks
+
+
+@dataclasses.dataclass
+class ChunkResult:
+    """Host copy of one finished chunk: flat configurations [start, stop) and their metrics (each (stop − start,)).
+
+    The chunk that holds the reference pre-pass also carries `references` (metrics of shape (n_refs,), with
+    REFERENCE_KEY) and `reference_heights` (n_refs, T). With `keep_outputs`, `outputs` holds the full host
+    RunOutput of the chunk's simulated rows [row_start, row_stop)."""
+
+    index: int
+    start: int
+    stop: int
+    metrics: dict[str, np.ndarray]
+    trajectories: dict[int, np.ndarray]  # flat index -> decimated heights (m)
+    references: dict[str, np.ndarray] | None = None
+    reference_heights: np.ndarray | None = None
+    outputs: RunOutput | None = None
+    rows: tuple[int, int] = (0, 0)
+
+
+def _criteria(config: SweepConfig, robot: Robot, band: np.ndarray) -> Criteria:
+    f32 = np.float32
+    return Criteria(band_m=np.asarray(band, f32), max_settling_s=f32(config.max_settling_s),
+                    min_final_height_m=f32(config.min_final_height_m),
+                    thresholds={k: f32(getattr(config, k)) for k in robot.criteria_fields})
+
+
+def bands(config: SweepConfig, plan: SweepPlan, rows: np.ndarray, ref_final: np.ndarray | None) -> np.ndarray:
+    """Half-width of the settling band (m, float32) of plan rows: absolute, or settle_band × (drop height − the
+    final height of the row's λ = 1 reference)."""
+    if plan.refs is None:
+        return np.full(rows.shape, config.settle_band_m, np.float32)
+    drop = plan.row_points(rows).drop_height_m.astype(np.float32)
+    return np.float32(config.settle_band) * (drop - ref_final[plan.references_of(rows)].astype(np.float32))
+
+
+def iter_chunks(config: SweepConfig, plan: SweepPlan, *, robot: Robot, devices: list[jax.Device],
+                traj_flat: np.ndarray, backend: str = "mjx", skip: set[int] = frozenset(),
+                ref_final: np.ndarray | None = None, timings: dict | None = None, keep_outputs: bool = False,
+                record: tuple[str, ...] = (), snapshot_steps: tuple[int, ...] = (), stride: int = TRAJ_STRIDE
+                ) -> Iterator[ChunkResult]:
+    """Simulate the rows of `plan` chunk by chunk, skipping chunk indices in `skip` (resume).
+
+    `ref_final` (n_refs,) is needed when the chunk holding the references is skipped. With MJX the next chunk is
+    dispatched before the previous one is summarised and handed over, so the device never waits for the host (and
+    an interrupted sweep loses at most the chunks in flight).
     """
     timings = timings if timings is not None else {}
     traj_flat = np.asarray(traj_flat, np.int64)
-    reference = np.float32(np.nan if reference_final_m is None else reference_final_m)
-    fixed = tuple(np.float32(x) for x in (config.settle_band, config.drop_height_m, config.max_settling_s,
-                                          config.min_final_height_m))  # the verdict inputs other than the reference
+    ref_final = None if ref_final is None else np.asarray(ref_final, np.float32)
     with jax.default_device(devices[0]):
         t0 = time.perf_counter()
-        run, summarize, spec = make_backend(config, plan, backend, devices)
+        be = make_backend(config, robot, plan, backend, devices, record=record, snapshot_steps=snapshot_steps,
+                          stride=stride)
         timings["compile_s"] = timings.get("compile_s", 0.0) + time.perf_counter() - t0
+        size = plan.chunks.chunk_size
 
-        def finish(i: int, out: RunOutput) -> Iterator[ChunkResult]:
-            nonlocal reference
+        def finish(i: int, out: RunOutput, rows: np.ndarray) -> ChunkResult:
+            nonlocal ref_final
             start, stop = plan.chunks.rows(i)
             f_start, f_stop = plan.flat_range(i)
             kept = traj_flat[(traj_flat >= f_start) & (traj_flat < f_stop)]
-            rows = np.concatenate([[0] if start == 0 else [], plan.run_of(kept) + 1]).astype(np.int32) - start
-            if rows.size > MAX_TRAJ_PER_CHUNK:
-                raise ValueError(f"trajectories: at most {MAX_TRAJ_PER_CHUNK} kept trajectories per chunk")
+            ref_rows = np.arange(start, min(stop, plan.n_refs))
+            sel_rows = np.concatenate([ref_rows, plan.run_of(kept) + plan.n_refs]).astype(np.int32) - start
+            if sel_rows.size > MAX_TRAJ_PER_CHUNK:
+                raise ConfigError(f"trajectories: at most {MAX_TRAJ_PER_CHUNK} kept trajectories per chunk")
             sel = np.zeros(MAX_TRAJ_PER_CHUNK, np.int32)
-            sel[:rows.size] = rows
-            metrics, traj, reference = summarize(out, Verdict(*fixed, reference), sel)
-            reference = np.float32(reference)
+            sel[:sel_rows.size] = sel_rows
+            padded = np.pad(rows, (0, rows.size and size - rows.size), mode="edge") if be.pads else rows
+            if ref_rows.size:  # the pre-pass: read the references' final heights, then score against them
+                first, _ = be.summarize(out, _criteria(config, robot, np.zeros(padded.size, np.float32)), sel)
+                ref_final = np.asarray(first["final_height_m"])[ref_rows - start].astype(np.float32)
+            metrics, traj = be.summarize(out, _criteria(config, robot, bands(config, plan, padded, ref_final)), sel)
             metrics = {k: np.asarray(v)[: stop - start] for k, v in metrics.items()}
-            traj = np.asarray(traj)[:rows.size]
-            if start == 0:  # peel off the reference row; REFERENCE_KEY: the exact value the verdicts use (resume)
-                ref_metrics = {k: v[:1] for k, v in metrics.items()} | {REFERENCE_KEY: np.array([reference])}
-                yield ChunkResult(index=-1, start=-1, stop=0, metrics=ref_metrics, trajectories={-1: traj[0]})
-                metrics, traj = {k: v[1:] for k, v in metrics.items()}, traj[1:]
-            runs = plan.run_of(np.arange(f_start, f_stop)) - max(start - 1, 0)  # expand runs to configurations
-            yield ChunkResult(index=i, start=f_start, stop=f_stop, metrics={k: v[runs] for k, v in metrics.items()},
-                              trajectories={int(f): traj[n] for n, f in enumerate(kept)})
+            traj = np.asarray(traj)[:sel_rows.size]
+            result = ChunkResult(index=i, start=f_start, stop=f_stop, metrics={}, trajectories={}, rows=(start, stop))
+            if keep_outputs:
+                result.outputs = jax.tree_util.tree_map(lambda x: np.asarray(x)[: stop - start], out)
+            n_ref = ref_rows.size
+            if n_ref:
+                result.references = {k: v[:n_ref] for k, v in metrics.items()} | {REFERENCE_KEY: ref_final.copy()}
+                result.reference_heights = traj[:n_ref]
+            runs = plan.run_of(np.arange(f_start, f_stop)) + plan.n_refs - start  # expand runs to configurations
+            result.metrics = {k: v[runs] for k, v in metrics.items()}
+            result.trajectories = {int(f): traj[n_ref + n] for n, f in enumerate(kept)}
+            return result
 
         t1 = time.perf_counter()
         pending, n_simulated = None, 0
         for i in range(plan.chunks.n_chunks):
             if i in skip:
                 continue
-            if i != 0 and np.isnan(reference) and pending is None:
-                raise ValueError("the reference run (chunk 0) must be done first, or its final height given")
             start, stop = plan.chunks.rows(i)
+            if plan.n_refs and start >= plan.n_refs and ref_final is None and pending is None:
+                raise StorageError("the reference pre-pass must be done first, or its final heights given")
             n_simulated += stop - start
-            rows = np.arange(start, start + plan.chunks.chunk_size if backend == "mjx" else stop)
-            rows = np.where(rows < stop, rows, stop - 1)  # MJX: pad the last chunk by repeating its last row
-            out = run(_grid_params(config, plan.grid, rows, plan.run_starts))  # MJX: asynchronous dispatch
+            rows = np.arange(start, stop)
+            padded = np.minimum(np.arange(start, start + size), stop - 1) if be.pads else rows  # repeat the last row
+            pts = plan.row_points(padded)
+            out = be.run(run_params(config, pts), pts)  # MJX: asynchronous dispatch
             if pending is not None:
-                yield from finish(*pending)
-            pending = (i, out)
-            if backend != "mjx":  # MuJoCo C has finished already: nothing to overlap, hand the chunk over now
-                yield from finish(*pending)
+                yield finish(*pending)
+            pending = (i, out, rows)
+            if not be.pads:  # MuJoCo C has finished already: nothing to overlap, hand the chunk over now
+                yield finish(*pending)
                 pending = None
         if pending is not None:
-            yield from finish(*pending)
+            yield finish(*pending)
         timings["run_s"] = timings.get("run_s", 0.0) + time.perf_counter() - t1
         timings["n_simulated"] = timings.get("n_simulated", 0) + n_simulated
 
 
-def run_sweep(config: SweepConfig, *, device: str | None = None, backend: str = "mjx", progress: bool = True,
-              trajectories: np.ndarray | None = None, n_devices: int | None = None,
-              dedupe: bool = True) -> SweepResult:
-    """Run the whole grid in memory and return flat metrics (the CLI streams chunks to HDF5 instead).
+# --------------------------------------------------------------------------------------------------- front ends
 
-    backend: 'mjx' (default here, any device), 'native' (MuJoCo C, CPU) or 'auto'. n_devices: how many devices
-    of the platform to shard over (default: all visible). dedupe: simulate each run of identical neighbouring
-    configurations once (grid.run_starts); False simulates every configuration.
+
+def default_trajectory_rows(config: SweepConfig) -> np.ndarray:
+    """Flat indices whose trajectories are kept: λ ≈ 0, .3, .5, .7, 1 × delay ≈ 0, 20, 40, 60 ms at the top rate and
+    duty (and the first drop height and K_total when those are swept)."""
+    near = lambda axis, targets: sorted({int(np.argmin(np.abs(np.asarray(axis) - t))) for t in targets})
+    il = near(config.lam, (0.0, 0.3, 0.5, 0.7, 1.0))
+    idl = near(config.delay_ms, (0.0, 20.0, 40.0, 60.0))
+    jf, jd = int(np.argmax(config.freq_hz)), int(np.argmax(config.duty))
+    rest = (0,) * (len(config.dims) - 4)
+    return np.array([np.ravel_multi_index((a, b, jf, jd, *rest), config.grid_shape) for a in il for b in idl],
+                    dtype=np.int64)
+
+
+@dataclasses.dataclass
+class SweepResult:
+    config: SweepConfig
+    metrics: dict[str, np.ndarray]  # flat (n_configs,) arrays, C order over config.dims
+    reference: dict[str, float]  # metrics of the (first) λ = 1 reference run; {} without a pre-pass
+    reference_trajectory: np.ndarray  # decimated heights (m) of the (first) reference
+    trajectories: dict[int, np.ndarray]
+    traj_dt_s: float
+    device: str
+    timings: dict[str, float]
+    chunk_size: int
+    backend: str = "mjx"
+    outputs: RunOutput | None = None  # with keep_outputs: host arrays of every simulated row, in plan row order
+    plan: SweepPlan | None = None
+
+
+def run_sweep(config: SweepConfig, *, robot: Robot | str | None = None, device: str | None = None,
+              backend: str = "mjx", progress: bool = True, trajectories: np.ndarray | None = None,
+              n_devices: int | None = None, dedupe: bool = True, grid: FlatGrid | None = None,
+              keep_outputs: bool = False, record: tuple[str, ...] = (), snapshot_steps: tuple[int, ...] = (),
+              stride: int = TRAJ_STRIDE) -> SweepResult:
+    """Run the grid (or the points `grid`) in memory and return flat metrics (the CLI streams chunks to HDF5).
+
+    robot: the config's robot unless given. backend: 'mjx' (default here, any device), 'native' (MuJoCo C, CPU)
+    or 'auto'. n_devices: how many devices of the platform to shard over (default: all). dedupe: simulate each run
+    of identical neighbouring configurations once (grid.run_starts). keep_outputs / record / snapshot_steps /
+    stride: also return every row's full RunOutput, with these robot signals per step and qpos snapshots.
     """
-    from tqdm import tqdm
-
+    robot = get_robot(robot if robot is not None else config.robot)
     devs = pick_devices(device, n_devices)
     backend = resolve_backend(backend, devs[0])
-    traj_flat = default_trajectory_rows(config) if trajectories is None else np.asarray(trajectories, np.int64)
+    plan = make_plan(config, robot, devs, grid, dedupe=dedupe)
+    n = plan.grid.size
+    traj_flat = (default_trajectory_rows(config) if grid is None else np.zeros(0, np.int64)) if trajectories is None \
+        else np.asarray(trajectories, np.int64)
     timings: dict[str, float] = {}
     flat: dict[str, np.ndarray] = {}
-    reference: dict[str, float] = {}
-    ref_traj = np.zeros(0)
-    kept: dict[int, np.ndarray] = {}
-    plan = plan_for(config, devs, dedupe=dedupe)
-    with tqdm(total=config.n_configs, unit="cfg", disable=not progress, desc="sweep") as bar:
-        for chunk in iter_chunks(config, plan, devices=devs, traj_flat=traj_flat, timings=timings, backend=backend):
-            if chunk.index == -1:
-                reference = {k: v[0].item() for k, v in chunk.metrics.items()}
-                ref_traj = chunk.trajectories[-1]
-                continue
+    reference, ref_traj, kept, outputs = {}, np.zeros(0), {}, []
+    with tqdm(total=n, unit="cfg", disable=not progress, desc=f"sweep [{robot.name}]") as bar:
+        for chunk in iter_chunks(config, plan, robot=robot, devices=devs, traj_flat=traj_flat, timings=timings,
+                                 backend=backend, keep_outputs=keep_outputs, record=record,
+                                 snapshot_steps=snapshot_steps, stride=stride):
+            if chunk.references is not None:
+                reference = {k: v[0].item() for k, v in chunk.references.items()}
+                ref_traj = chunk.reference_heights[0]
             for k, v in chunk.metrics.items():
-                flat.setdefault(k, np.empty(config.n_configs, v.dtype))[chunk.start:chunk.stop] = v
+                flat.setdefault(k, np.empty(n, v.dtype))[chunk.start:chunk.stop] = v
             kept.update(chunk.trajectories)
+            outputs.append(chunk.outputs)
             bar.update(chunk.stop - chunk.start)
+    joined = jax.tree_util.tree_map(lambda *x: np.concatenate(x), *outputs) if keep_outputs else None
     return SweepResult(config=config, metrics=flat, reference=reference, reference_trajectory=ref_traj,
-                       trajectories=kept, traj_dt_s=config.timestep_s * TRAJ_STRIDE, device=describe_devices(devs),
-                       timings=timings, chunk_size=plan.chunks.chunk_size, backend=backend)
+                       trajectories=kept, traj_dt_s=config.timestep_s * stride, device=describe_devices(devs),
+                       timings=timings, chunk_size=plan.chunks.chunk_size, backend=backend, outputs=joined, plan=plan)
 
 
-# Measured configuration-steps per second (BENCHMARKS.md: 2-core CPU; one H100 in 65 536-row chunks, before the
-# 2-step line search made the step faster still), for --dry-run only.
+def simulate_points(config: SweepConfig, lam, delay_ms, freq_hz, duty, drop_height_m=None, k_total=None, *,
+                    device: str | None = None, backend: str = "mjx") -> np.ndarray:
+    """Full-resolution heights (n, n_steps) of arbitrary configurations (1-D arrays of equal length n, or scalars;
+    drop height and K_total default to the config's first value). The same engine as the sweep, no dedupe."""
+    grid = points(config, lam=lam, delay_ms=delay_ms, freq_hz=freq_hz, duty=duty,
+                  drop_height_m=config.drop_height_m[0] if drop_height_m is None else drop_height_m,
+                  k_total=config.k_total[0] if k_total is None else k_total)
+    res = run_sweep(dataclasses.replace(config, settle_band_m=config.settle_band_m or 1.0), device=device,
+                    backend=backend, progress=False, dedupe=False, grid=grid, keep_outputs=True)
+    return res.outputs.heights
+
+
+def viable_share(config: SweepConfig, viable_flat: np.ndarray) -> np.ndarray:
+    """Share of viable configurations per (frequency, duty): shape (n_freq, n_duty) (full grids only)."""
+    shape = config.grid_shape
+    return np.asarray(viable_flat, bool).reshape(shape).mean(axis=(0, 1) + tuple(range(4, len(shape))))
+
+
+# Measured configuration-steps per second of the leg (BENCHMARKS.md: 2-core CPU; one H100 in 65 536-row chunks),
+# for --dry-run only.
 ESTIMATED_THROUGHPUT = {("cpu", "native"): 2.9e5, ("cpu", "mjx"): 2.6e5, ("gpu", "mjx"): 9.8e7}
 
 
 def dry_run_report(config: SweepConfig, *, device: str | None = None, backend: str = "auto",
                    n_devices: int | None = None, shard: tuple[int, int] | None = None, dedupe: bool = True) -> str:
     """What a sweep would do on this machine: grid, chunk plan, memory per chunk, estimated run time."""
+    robot = get_robot(config.robot)
     devs = pick_devices(device, n_devices)
     backend = resolve_backend(backend, devs[0])
     lo, hi = shard_range(config.n_configs, shard)
-    sweep = plan_for(config, devs, (lo, hi), dedupe=dedupe)
+    sweep = make_plan(config, robot, devs, flat_range=(lo, hi), dedupe=dedupe)
     plan = sweep.chunks
     rate = ESTIMATED_THROUGHPUT.get((devs[0].platform, backend), ESTIMATED_THROUGHPUT[("cpu", "mjx")]) * len(devs)
     steps = plan.n_chunks * plan.chunk_size * config.n_steps
-    mem = plan.chunk_size * bytes_per_config(config.n_steps) / len(devs)
+    per_cfg = bytes_per_config(config.n_steps, robot)
+    refs = f"the first {sweep.n_refs} rows are the λ = 1 reference pre-pass; " if sweep.n_refs else ""
     return "\n".join([
-        f"grid        {' x '.join(map(str, config.grid_shape))} = {config.n_configs} configurations"
-        + (f"; shard {shard[0]}/{shard[1]} = [{lo}, {hi})" if shard else ""),
+        f"robot       {robot.name}",
+        f"grid        {' x '.join(map(str, config.grid_shape))} ({', '.join(config.dims)}) = {config.n_configs} "
+        f"configurations" + (f"; shard {shard[0]}/{shard[1]} = [{lo}, {hi})" if shard else ""),
         f"horizon     {config.duration_s:g} s at {config.timestep_s * 1e3:g} ms = {config.n_steps} steps",
         f"device      {describe_devices(devs)}, backend {backend}",
         f"simulations {sweep.n_runs} distinct of {hi - lo} configurations"
         + (f" ({hi - lo - sweep.n_runs} copy an identical neighbour)" if dedupe else " (--no-dedupe)"),
-        f"chunks      {plan.n_chunks} x {plan.chunk_size} simulations (row 0 of chunk 0 is the λ = 1 reference; "
-        f"{plan.n_chunks * plan.chunk_size - sweep.n_runs - 1} padding rows)",
-        f"memory      ≈ {mem / 2**20:.0f} MiB per device per chunk ({bytes_per_config(config.n_steps)} B per configuration)",
-        f"estimate    ≈ {steps / rate:.1f} s of simulation at {rate:.3g} configuration-steps/s"
+        f"chunks      {plan.n_chunks} x {plan.chunk_size} simulations ({refs}"
+        f"{plan.n_chunks * plan.chunk_size - plan.total_rows} padding rows)",
+        f"memory      ≈ {plan.chunk_size * per_cfg / len(devs) / 2**20:.0f} MiB per device per chunk ({per_cfg} B per "
+        "configuration)",
+        f"estimate    ≈ {steps / rate:.1f} s of simulation at {rate:.3g} configuration-steps/s (the leg's rate)"
         + (" (+ compile ≈ 10 s)" if backend == "mjx" else ""),
     ])
 
 
-def shard_range(n_configs: int, shard: tuple[int, int] | None) -> tuple[int, int]:
-    """Flat index range [lo, hi) of shard i of N (contiguous, sizes differing by at most one)."""
-    if shard is None:
-        return 0, n_configs
-    i, n = shard
-    if not (1 <= n <= n_configs and 0 <= i < n):
-        raise ValueError(f"shard: {i}/{n} is out of range; allowed: i/N with 0 <= i < N <= {n_configs} (the grid size)")
-    return i * n_configs // n, (i + 1) * n_configs // n
-
-
-def describe_devices(devices: list[jax.Device]) -> str:
-    return describe_device(devices[0]) + (f" x {len(devices)}" if len(devices) > 1 else "")
-
-
-def describe_device(device: jax.Device) -> str:
-    kind = getattr(device, "device_kind", "") or ""
-    if device.platform == "cpu":
-        import os, platform
-        return f"cpu ({platform.processor() or platform.machine()}, {os.cpu_count()} cores)"
-    return f"{device.platform} ({kind})"
-
-
-def sweep_to_file(config: SweepConfig, out: str | os.PathLike, *, device: str | None = None, backend: str = "auto",
-                  resume: bool = False, force: bool = False, progress: bool = True,
-                  trajectories: np.ndarray | None = None, n_devices: int | None = None,
+def sweep_to_file(config: SweepConfig, out: str | os.PathLike, *, robot: Robot | str | None = None,
+                  device: str | None = None, backend: str = "auto", resume: bool = False, force: bool = False,
+                  progress: bool = True, trajectories: np.ndarray | None = None, n_devices: int | None = None,
                   shard: tuple[int, int] | None = None, dedupe: bool = True) -> dict:
     """Run the grid (or shard i of N of it), streaming each chunk into `<out>.partial`; rename it to `out` when done.
 
     With `resume`, chunks already marked done in the partial file are skipped. A shard's file holds only its
     configurations; `mjxsweep merge` joins the shard files. Returns a summary dict.
     """
-    from tqdm import tqdm
-
-    from .storage import PartialWriter, StorageError, check_writable
-
+    robot = get_robot(robot if robot is not None else config.robot)
     out = Path(out)
     check_writable(out, force=force or resume)
-    if resume and not partial_path_exists(out):
+    if resume and not partial_path(out).exists():
         raise StorageError(f"resume: no partial file {out}.partial to resume from")
     lo, hi = shard_range(config.n_configs, shard)
     devs = pick_devices(device, n_devices)
     backend = resolve_backend(backend, devs[0])
     traj_flat = default_trajectory_rows(config) if trajectories is None else np.asarray(trajectories, np.int64)
-    writer = PartialWriter(out, config, resume=resume, shard=shard)
     timings: dict[str, float] = {}
-    sweep = plan_for(config, devs, (lo, hi), dedupe=dedupe)
+    sweep = make_plan(config, robot, devs, flat_range=(lo, hi), dedupe=dedupe)
     plan = sweep.chunks
+    writer = PartialWriter(out, config, resume=resume, shard=shard, robot=robot)
     try:
         done = writer.done
         ref = writer.reference
+        ref_final = None if ref is None else ref["metrics"][REFERENCE_KEY]
         skip = set()
-        if ref is not None:
-            for i in range(plan.n_chunks):
-                start, stop = sweep.flat_range(i)
-                if done[start:stop].all():
-                    skip.add(i)
+        if ref is not None or not sweep.n_refs:
+            skip = {i for i in range(plan.n_chunks) if done[slice(*sweep.flat_range(i))].all()}
         todo = int((~done[lo:hi]).sum())
         started = time.perf_counter()
         with tqdm(total=hi - lo, initial=hi - lo - todo, unit="cfg", disable=not progress,
-                  desc=f"sweep [{describe_devices(devs)}, {backend}]", dynamic_ncols=True) as bar:
-            chunks = iter_chunks(config, sweep, devices=devs, traj_flat=traj_flat, skip=skip, timings=timings,
-                                 reference_final_m=None if ref is None else
-                                 ref["metrics"].get(REFERENCE_KEY, ref["metrics"]["final_height_m"]),
-                                 backend=backend)
-            for chunk in chunks:
-                if chunk.index == -1:
-                    writer.write_reference(chunk.metrics, chunk.trajectories[-1])
-                    continue
+                  desc=f"sweep [{robot.name}, {describe_devices(devs)}, {backend}]", dynamic_ncols=True) as bar:
+            for chunk in iter_chunks(config, sweep, robot=robot, devices=devs, traj_flat=traj_flat, skip=skip,
+                                     timings=timings, ref_final=ref_final, backend=backend):
+                if chunk.references is not None:
+                    writer.write_references(chunk.references, chunk.reference_heights)
                 writer.write_chunk(chunk.start, chunk.stop, chunk.metrics, chunk.trajectories)
-                _maybe_abort_for_tests(chunk.index)
                 bar.update(chunk.stop - chunk.start)
         timings["wall_s"] = time.perf_counter() - started
         attrs = {"device": describe_devices(devs), "backend": backend, "timings": timings,
@@ -519,48 +618,9 @@ def sweep_to_file(config: SweepConfig, out: str | os.PathLike, *, device: str | 
         metrics = contents[0]
         path = writer.finalize(attrs, traj_dt_s=config.timestep_s * TRAJ_STRIDE, contents=contents)
     except BaseException:
-        if writer.fh.id.valid:
-            writer.close()
+        writer.close()
         raise
     metrics = {k: v[lo:hi] for k, v in metrics.items()}
     return {"path": str(path), "device": describe_devices(devs), "backend": backend, "timings": timings,
             "chunk_size": plan.chunk_size, "n_chunks": plan.n_chunks, "metrics": metrics, "config": config,
-            "shard": shard, "n_run": hi - lo}
-
-
-def _maybe_abort_for_tests(chunk_index: int) -> None:
-    """Kill this process (SIGKILL, no cleanup) after chunk N when MJXSWEEP_KILL_AFTER_CHUNK=N: the resume test's crash."""
-    target = os.environ.get("MJXSWEEP_KILL_AFTER_CHUNK")
-    if target is not None and chunk_index >= int(target):
-        import signal
-
-        os.kill(os.getpid(), signal.SIGKILL)
-
-
-def partial_path_exists(out: Path) -> bool:
-    from .storage import partial_path
-    return partial_path(Path(out)).exists()
-
-
-def viable_share(config: SweepConfig, viable_flat: np.ndarray) -> np.ndarray:
-    """Share of viable configurations per (frequency, duty): shape (n_freq, n_duty) (full grids only)."""
-    return np.asarray(viable_flat, bool).reshape(config.grid_shape).mean(axis=(0, 1))
-
-
-def simulate_points(config: SweepConfig, lam, delay_ms, freq_hz, duty, device: str | None = None) -> np.ndarray:
-    """Full-resolution hip heights (n, n_steps) of arbitrary configurations (1-D arrays of equal length n).
-
-    Uses the same jitted rollout as the sweep; handy in notebooks, comparisons and tests.
-    """
-    from .grid import delay_steps, on_steps, period_steps
-
-    dt = config.timestep_s
-    per = period_steps(np.atleast_1d(np.asarray(freq_hz, float)), dt)
-    dly = delay_steps(np.atleast_1d(np.asarray(delay_ms, float)) * 1e-3, dt)
-    on = on_steps(per, np.atleast_1d(np.asarray(duty, float)), config.min_on_ms * 1e-3, dt)
-    lam = np.atleast_1d(np.asarray(lam, np.float32))
-    dev = pick_device(device)
-    with jax.default_device(dev):
-        sim = prepare(config, int(dly.max() + per.max() + 1), dev)
-        out = simulate_chunk(sim.model, sim.data0, leg_params(config, lam, dly, per, on), sim.spec)
-        return np.asarray(out.heights)
+            "shard": shard, "n_run": hi - lo, "robot": robot.name}

@@ -9,7 +9,7 @@ import pytest
 
 from mjxsweep.controller import ControlParams, controller_init, controller_step
 from mjxsweep.grid import on_steps, period_steps
-from mjxsweep.native import QueueController
+from mjxsweep.oracle import QueueController
 
 
 def jax_torques(q, k_active, q_ref, delay, period, on, limit, history_len):

@@ -1,17 +1,28 @@
-"""fast_step: the unrolled Cholesky, the masked solver loop and the static gathers against the library code."""
+"""fast_step: the unrolled Cholesky and the masked solver loop against the library code, their effect on the
+lowered program (and that the check fails without them), their scope, and the version gate."""
 
 import dataclasses
+import importlib
+import re
+import threading
+import warnings
 
 import jax
 import jax.numpy as jnp
+import mujoco
 import numpy as np
 import pytest
 
-from mjxsweep.bench import _random_params
+from mjxsweep import fast_step as fs
+from mjxsweep._mjx import mjx
+from mjxsweep.bench import random_points
 from mjxsweep.config import make_config
-from mjxsweep.fast_step import (MAX_STATIC_INDICES, MAX_UNROLLED, cho_solve_upper, cholesky_upper, fast_step,
-                                 static_take_rows)
-from mjxsweep.sweep import prepare, simulate_chunk
+from mjxsweep.fast_step import MAX_UNROLLED, FastOptions, cho_solve_upper, cholesky_upper, fast_step
+from mjxsweep.robots import get_robot
+from mjxsweep.rollout import physics_step
+from mjxsweep.sweep import prepare, run_params, simulate_chunk
+
+CHOLESKY_CALL = re.compile(r"custom_call @?\w*(potrf|trsm|cholesky)", re.IGNORECASE)
 
 
 @pytest.mark.parametrize("n", [1, 2, 3, 8, MAX_UNROLLED])
@@ -31,70 +42,76 @@ def test_not_positive_definite_gives_nan_like_the_library():
     assert np.isnan(np.asarray(cholesky_upper(jnp.array([[1.0, 2.0], [2.0, 1.0]])))).any()
 
 
-def test_substitution_is_scoped_and_falls_back_for_large_matrices():
-    linalg = jax.scipy.linalg
-    before = (linalg.cho_factor, linalg.cho_solve, jax.lax.while_loop)
-    n = MAX_UNROLLED + 1
-    a = jnp.eye(n) * 4.0
-    with fast_step(solver_iterations=2):
-        assert linalg.cho_factor is not before[0]
-        c, lower = linalg.cho_factor(a)  # too big: the library call, upper factor as scipy returns it
-        np.testing.assert_allclose(np.asarray(linalg.cho_solve((c, lower), jnp.ones(n))), 0.25 * np.ones(n), rtol=1e-6)
-        # a while loop that is not MJX's solver loop keeps its library semantics (runs to its own condition)
-        assert int(jax.lax.while_loop(lambda i: i < 5, lambda i: i + 1, 0)) == 5
-    assert (linalg.cho_factor, linalg.cho_solve, jax.lax.while_loop) == before
+@pytest.fixture(scope="module")
+def leg():
+    config = make_config({"duration_s": 0.6, "final_window_s": 0.1})
+    sim = prepare(config, get_robot("leg"), history_len=128)
+    d = mujoco.MjData(sim.mj_model)
+    d.qpos[:] = sim.qpos0
+    mujoco.mj_forward(sim.mj_model, d)
+    return config, sim, mjx.put_model(sim.mj_model), mjx.put_data(sim.mj_model, d)
 
 
-def test_fast_step_matches_the_library_step():
+def lowered_step(leg, fast) -> str:
+    _, sim, model, data = leg
+    spec = dataclasses.replace(sim.spec, fast=fast)
+    return jax.jit(lambda m, d: physics_step(m, d, spec)).lower(model, data).as_text()
+
+
+def test_the_fast_step_has_no_while_loop_and_no_cholesky_call(leg):
+    fast = lowered_step(leg, FastOptions())
+    assert "stablehlo.while" not in fast and not CHOLESKY_CALL.search(fast)
+    # the check can fail: without the substitutions MJX's program has both
+    plain = lowered_step(leg, None)
+    assert "stablehlo.while" in plain and CHOLESKY_CALL.search(plain)
+    only_cholesky = lowered_step(leg, FastOptions(solver_iterations=99))  # too long to mask: MJX's while loop stays
+    assert "stablehlo.while" in only_cholesky and not CHOLESKY_CALL.search(only_cholesky)
+
+
+def test_fast_step_matches_the_library_step(leg):
     """Masked solver loop: bit-identical. Unrolled Cholesky: the same physics up to float32 rounding."""
-    config = make_config({"duration_s": 0.6, "final_window_s": 0.1})
-    sim = prepare(config, history_len=128)
-    params = _random_params(config, 12, seed=3)
-    run = lambda **kw: np.asarray(simulate_chunk(sim.model, sim.data0, params,
-                                                 dataclasses.replace(sim.spec, **kw)).heights)
-    library = run(unrolled_cholesky=False, masked_solver_loop=False)
-    shipped = run(masked_solver_loop=False)
-    np.testing.assert_array_equal(run(masked_solver_loop=True, unroll_line_search=True), shipped)
-    assert np.abs(shipped - library).max() < 2e-5  # m; the MJX vs MuJoCo C tolerance is 5e-5 (test_physics)
+    config, sim, model, data = leg
+    params = run_params(config, random_points(12, config, seed=3))
+    run = lambda fast: np.asarray(simulate_chunk(model, data, params, dataclasses.replace(sim.spec, fast=fast)).heights)
+    library = run(None)
+    cholesky_only = run(FastOptions(solver_iterations=99))
+    np.testing.assert_array_equal(run(FastOptions()), cholesky_only)
+    assert np.abs(cholesky_only - library).max() < 2e-5  # m; the MJX vs MuJoCo C tolerance is 5e-5 (test_rollout)
 
 
-@pytest.mark.parametrize("idx", [[2, 0, 1], [0, 1, 2], [3, 3, 1, 2], [-1, 0]])
-def test_static_take_rows_matches_numpy(idx):
-    x = np.arange(4 * 3, dtype=np.float32).reshape(4, 3)
-    out = static_take_rows(jnp.asarray(x), np.array(idx))
-    np.testing.assert_array_equal(np.asarray(out), x[np.array(idx)])
+def test_the_substitution_is_scoped():
+    solver = importlib.import_module("mujoco.mjx._src.solver")
+    library = (jax.lax.while_loop, jax.scipy.linalg.cho_factor)
+    seen = {}
+
+    def other_thread():  # runs while the main thread is inside fast_step
+        seen["while"] = int(solver.jax.lax.while_loop(lambda i: i < 5, lambda i: i + 1, 0))
+        seen["solver_jax_is_a_stand_in"] = solver.jax is not jax
+
+    with fast_step(FastOptions(solver_iterations=2)) as active:
+        assert active
+        assert (jax.lax.while_loop, jax.scipy.linalg.cho_factor) == library  # user code sees the library
+        t = threading.Thread(target=other_thread)
+        t.start()
+        t.join()
+        # in this context MJX's loop is masked: 2 iterations, whatever the condition says
+        assert int(solver.jax.lax.while_loop(lambda i: i < 5, lambda i: i + 1, 0)) == 2
+        big = jnp.eye(MAX_UNROLLED + 1) * 4.0  # too big to unroll: the library factor
+        c, lower = solver.jax.scipy.linalg.cho_factor(big)
+        np.testing.assert_allclose(np.asarray(c), 2.0 * np.eye(MAX_UNROLLED + 1))
+    assert seen == {"while": 5, "solver_jax_is_a_stand_in": True}  # another thread: library semantics
+    assert solver.jax is jax  # removed when the last fast_step exits
 
 
-def test_static_take_rows_declines_what_it_cannot_write_as_slices():
-    x = jnp.zeros((4, 2))
-    assert static_take_rows(x, np.array([0, 4])) is None  # out of range: the library's gather semantics
-    assert static_take_rows(x, np.zeros(MAX_STATIC_INDICES + 1, int)) is None
-    assert static_take_rows(x, np.array([[0, 1]])) is None
-
-
-def test_static_gathers_give_the_same_values_and_fewer_gathers():
-    from mujoco.mjx._src import scan as mjx_scan
-
-    x = np.arange(5 * 3 * 3, dtype=np.float32).reshape(5, 3, 3)
-    upper = ([0, 1, 2, 0, 0, 1], [0, 1, 2, 1, 2, 2])
-
-    def pick(a):  # the two forms MJX uses: Tracer indexing with index lists, and scan._take
-        return a[:, 0][upper], mjx_scan._take(a, np.array([4, 0, 2]))
-
-    library = jax.jit(pick).lower(x)
-    with fast_step(static_gathers=True):
-        static = jax.jit(jax.vmap(pick)).lower(x[None])
-        for got, want in zip(jax.jit(pick)(x), pick(x)):  # in eager mode too
-            np.testing.assert_array_equal(np.asarray(got), np.asarray(want))
-        assert static.as_text().count("gather") == 0
-    assert library.as_text().count("gather") > 0
-    assert mjx_scan._take.__module__ == "mujoco.mjx._src.scan"  # restored on exit
-
-
-def test_static_gathers_keep_the_physics():
-    config = make_config({"duration_s": 0.6, "final_window_s": 0.1})
-    sim = prepare(config, history_len=128)
-    params = _random_params(config, 12, seed=5)
-    run = lambda sg: np.asarray(simulate_chunk(sim.model, sim.data0, params,
-                                               dataclasses.replace(sim.spec, static_gathers=sg)).heights)
-    assert np.abs(run(True) - run(False)).max() < 1e-6  # m: the same values, float32 fusion-order rounding only
+def test_an_unvalidated_mjx_falls_back_to_plain_mjx_with_one_warning(leg, monkeypatch):
+    fs.supported.cache_clear()
+    monkeypatch.setattr(fs, "VALIDATED_MJX", ("0.0.0",))
+    try:
+        with pytest.warns(UserWarning, match="fast_step: mujoco-mjx .* not one of the validated versions"):
+            text = lowered_step(leg, FastOptions())
+        assert "stablehlo.while" in text and CHOLESKY_CALL.search(text)  # plain MJX
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")
+            lowered_step(leg, FastOptions())  # once: the verdict is cached
+    finally:
+        fs.supported.cache_clear()
