@@ -10,10 +10,12 @@ from __future__ import annotations
 
 import dataclasses
 import datetime
+import json
 import math
 import statistics
 import time
 from collections.abc import Callable
+from pathlib import Path
 
 import jax
 import numpy as np
@@ -43,6 +45,15 @@ def environment(devices: list[jax.Device] | None = None) -> dict[str, object]:
     """What a result was measured on: device, package versions, UTC time."""
     return {"device": describe_devices(devices or jax.devices()), "versions": versions(),
             "time": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")}
+
+
+def write_json(path: str | None, name: str, rows: list[dict], **extra) -> dict:
+    """A benchmark's result: its name, the rows, where it ran; written to `path` as JSON when given."""
+    result = {"benchmark": name, **environment(), **extra, "rows": rows}
+    if path:
+        Path(path).parent.mkdir(parents=True, exist_ok=True)
+        Path(path).write_text(json.dumps(result, indent=2))
+    return result
 
 
 def random_points(n: int, config: SweepConfig, seed: int = 0) -> FlatGrid:

@@ -131,7 +131,7 @@ def validate(config: SweepConfig) -> SweepConfig:
                 allowed=f"0 < freq_hz <= {1.0 / dt:g} Hz (the physics rate, 1/timestep_s)")
     _check_axis("duty", config.duty, 0.0, 1.0, lo_open=True, allowed="0 < duty <= 1 (a fraction, 0.25 not 25)")
     _check_axis("drop_height_m", config.drop_height_m, 0.05, 10.0, allowed="0.05 .. 10 m")
-    _check_axis("k_total", config.k_total, 0.0, 1e4, allowed="0 .. 1e4 Nm/rad")
+    _check_axis("k_total", config.k_total, 0.0, 1e4, lo_open=True, allowed="0 < k_total <= 1e4 Nm/rad")
     scalars = {
         "duration_s": (0.1, 600.0, "0.1 .. 600 s"),
         "min_on_ms": (0.0, 1000.0, "0 .. 1000 ms"),

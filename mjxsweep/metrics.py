@@ -114,7 +114,7 @@ def accumulate(acc: Accumulators, *, height, grf, torque, knee_vel, active, satu
 def settling_time(heights: jax.Array, center: jax.Array, band: jax.Array, dt: float) -> jax.Array:
     """Time (s) from release at which `heights` (N,), sampled at t_j = (j+1)·dt, enters center ± band for good.
 
-    0 if it never leaves the band; inf if it is outside at the last sample.
+    dt (the first sample) if it never leaves the band; inf if it is outside at the last sample.
     """
     n = heights.shape[0]
     outside = jnp.abs(heights - center) > band

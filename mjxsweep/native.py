@@ -20,14 +20,14 @@ from mujoco import rollout as mj_rollout
 
 from .grid import FlatGrid
 from .rollout import MAX_SPEED, RunOutput, RunParams, RunSpec, initial_carry, knee_torques, observe
-from .robots.base import Robot, model_path
+from .robots.base import Robot
 
 ROLLOUT_CHUNK = 256  # configurations per thread task: the default split left one of two cores idle (measured)
 
 
 def native_model(robot: Robot, path=None, timestep_s: float | None = None) -> mujoco.MjModel:
     """The robot's MJCF with a converged Newton solver and a touch sensor per floor-contact geom."""
-    spec = mujoco.MjSpec.from_file(str(path or model_path(robot.xml)))
+    spec = mujoco.MjSpec.from_file(str(robot.mjcf_path(path)))
     plain = spec.compile()
     for name in robot.layout(plain).contact_geoms:
         geom = spec.geom(name)

@@ -367,7 +367,11 @@ def _read_reference(fh) -> dict[str, Any] | None:
     if "reference" not in fh:
         return None
     g = fh["reference"]
-    return {"metrics": {k: g[k][...] for k in g if k != "hip_height_m"}, "heights": g["hip_height_m"][...]}
+    heights = g["hip_height_m"][...]
+    metrics = {k: g[k][...] for k in g if k != "hip_height_m"}
+    if not metrics:  # a file from before the pre-pass: one reference, its metrics as attributes
+        metrics = {k: np.atleast_1d(v) for k, v in g.attrs.items()}
+    return {"metrics": metrics, "heights": heights.reshape(-1, heights.shape[-1])}
 
 
 def read_results(path: str | Path) -> dict[str, Any]:

@@ -90,11 +90,13 @@ def run_params(config: SweepConfig, grid: FlatGrid) -> RunParams:
         drop_height=jnp.asarray(grid.drop_height_m, jnp.float32))
 
 
+@functools.partial(jax.jit, static_argnames=("spec",))
 def simulate_chunk(model: mjx.Model, data0: mjx.Data, params: RunParams, spec: RunSpec) -> RunOutput:
     """A batch of configurations (params leaves of shape (batch,)); the outputs stay on the device."""
     return jax.vmap(rollout, in_axes=(None, None, 0, None))(model, data0, params, spec)
 
 
+@functools.partial(jax.jit, static_argnames=("spec", "stride"))
 def summarize_chunk(out: RunOutput, criteria: Criteria, traj_rows: jax.Array, spec: RunSpec, stride: int):
     """Metrics of a simulated chunk against `criteria` (band_m per row, (chunk,)) and the decimated heights of
     rows `traj_rows` (S,). On the device: no eager operation, so nothing to compile besides this."""
@@ -240,9 +242,11 @@ def make_plan(config: SweepConfig, robot: Robot, devices: list[jax.Device], grid
     starts = run_starts(grid, lo, hi) if dedupe else np.arange(lo, hi, dtype=np.int64)
     refs, ref_of = reference_pass(config, grid)
     limit = auto_chunk_limit(devices[0], config.n_steps, robot) * len(devices)
-    rows = len(starts) + (0 if refs is None else refs.size)
-    return SweepPlan(grid=grid, chunks=chunk_plan(rows, config.chunk, limit, multiple=len(devices)),
-                     run_starts=starts, hi=hi, refs=refs, ref_of=ref_of)
+    n_refs = 0 if refs is None else refs.size
+    chunks = chunk_plan(len(starts) + n_refs, config.chunk, limit, multiple=len(devices))
+    if chunks.chunk_size < n_refs:  # the pre-pass must fit the first chunk
+        chunks = chunk_plan(len(starts) + n_refs, n_refs, limit, multiple=len(devices))
+    return SweepPlan(grid=grid, chunks=chunks, run_starts=starts, hi=hi, refs=refs, ref_of=ref_of)
 
 
 # ---------------------------------------------------------------------------------------------- devices, backends
@@ -305,7 +309,7 @@ def make_backend(config: SweepConfig, robot: Robot, plan: SweepPlan, backend: st
     if backend == "native":
         sim = prepare(config, robot, history, "cpu", native=True, **kwargs)
         native = NativeBackend(sim.mj_model, sim.qpos0, sim.spec)
-        summarize = jax.jit(functools.partial(summarize_chunk, spec=sim.spec, stride=stride))
+        summarize = functools.partial(summarize_chunk, spec=sim.spec, stride=stride)
         return Backend(native, summarize, sim.spec, sim.mj_model, pads=False)
     sim = prepare(config, robot, history, devices[0].platform, **kwargs)
     mj_data = mujoco.MjData(sim.mj_model)
@@ -328,9 +332,8 @@ def make_backend(config: SweepConfig, robot: Robot, plan: SweepPlan, backend: st
         summarize = compiled_program(summary, (exe.out_info, criteria, traj_shape), name=f"{robot.name}-summary",
                                      **where)
         return Backend(lambda params, _: exe(leaves, place(params)), summarize, sim.spec, sim.mj_model, pads=True)
-    simulate = jax.jit(simulate_chunk, static_argnames=("spec",))
-    exe = simulate.lower(model, data0, proto, sim.spec).compile()
-    summarize = jax.jit(summary).lower(exe.out_info, criteria, traj_shape).compile()
+    exe = simulate_chunk.lower(model, data0, proto, sim.spec).compile()
+    summarize = summarize_chunk.lower(exe.out_info, criteria, traj_shape, sim.spec, stride).compile()
     return Backend(lambda params, _: exe(model, data0, place(params)), summarize, sim.spec, sim.mj_model, pads=True)
 
 
@@ -416,7 +419,9 @@ def iter_chunks(config: SweepConfig, plan: SweepPlan, *, robot: Robot, devices: 
                 result.outputs = jax.tree_util.tree_map(lambda x: np.asarray(x)[: stop - start], out)
             n_ref = ref_rows.size
             if n_ref:
-                result.references = {k: v[:n_ref] for k, v in metrics.items()} | {REFERENCE_KEY: ref_final.copy()}
+                result.references = {k: v[:n_ref] for k, v in metrics.items()} | {
+                    REFERENCE_KEY: ref_final.copy(), "drop_height_m": plan.refs.drop_height_m.copy(),
+                    "k_total": plan.refs.k_total.copy()}
                 result.reference_heights = traj[:n_ref]
             runs = plan.run_of(np.arange(f_start, f_stop)) + plan.n_refs - start  # expand runs to configurations
             result.metrics = {k: v[runs] for k, v in metrics.items()}

@@ -14,7 +14,7 @@
 # %% [markdown]
 # # The paper's seven quadruped cases
 #
-# One MJX batch of seven 10 s drops of the 2 kg Solo-8-style quadruped (the case file is data:
+# One batch (through the sweep engine, on MJX) of seven 10 s drops of the 2 kg Solo-8-style quadruped (the case file is data:
 # `mjxsweep/models/quadruped_cases.toml`). Our verdicts against the paper's, the metrics behind them, and the
 # base trajectories. `MJXSWEEP_NOTEBOOK_TINY=1` shortens the drops to 1.2 s (CI); verdicts then mean little.
 
@@ -26,8 +26,7 @@ from pathlib import Path
 import h5py
 import matplotlib.pyplot as plt
 
-from mjxsweep.quadruped import format_case_table, run_cases
-from mjxsweep.quadruped_cases import default_cases_path
+from mjxsweep.cases import default_cases_path, format_case_table, run_cases
 
 tiny = os.environ.get("MJXSWEEP_NOTEBOOK_TINY") == "1"
 cases = default_cases_path()

@@ -4,7 +4,15 @@ os.environ.setdefault("JAX_PLATFORMS", "cpu")
 
 import pytest  # noqa: E402
 
+from mjxsweep.cases import QuadCase, load_cases, parse_cases, run_cases  # noqa: E402
 from mjxsweep.config import make_config  # noqa: E402
+from mjxsweep.sweep import run_sweep  # noqa: E402
+
+# Quadruped rows of the shared cases run: λ = 1 passive; the same stiffness as an undelayed 1 kHz motor; a delayed,
+# duty-cycled hybrid.
+QUAD_POINTS = [QuadCase(case=101, k_total=1.6717, lam=1.0, freq_hz=1000.0, delay_ms=0.0, drop_height_m=0.4),
+               QuadCase(case=102, k_total=1.6717, lam=0.0, freq_hz=1000.0, delay_ms=0.0, drop_height_m=0.4),
+               QuadCase(case=103, k_total=2.5076, lam=0.5, freq_hz=250.0, delay_ms=12.0, drop_height_m=0.55, duty=0.5)]
 
 
 @pytest.fixture(scope="session")
@@ -16,6 +24,21 @@ def small_config():
 
 @pytest.fixture(scope="session")
 def small_sweep(small_config):
-    from mjxsweep.sweep import run_sweep
-
     return run_sweep(small_config, progress=False)
+
+
+@pytest.fixture(scope="session")
+def quad_case_file():
+    """The shipped case file's settings and criteria, 1.5 s, with the three QUAD_POINTS as its cases."""
+    raw = load_cases().to_dict()
+    settings = {k: v for k, v in raw["settings"].items() if k != "model"} | {"duration_s": 1.5,
+                                                                            "snapshot_s": [0.0, 1.5]}
+    criteria = raw["criteria"] | {"max_settling_s": 1.0, "final_window_s": 0.3}
+    cases = [{k: v for k, v in vars(c).items() if v is not None} for c in QUAD_POINTS]
+    return parse_cases({"settings": settings, "criteria": criteria, "case": cases})
+
+
+@pytest.fixture(scope="session")
+def quad_cases(quad_case_file, tmp_path_factory):
+    """`run_cases` end to end (one MJX batch through the engine, HDF5, figures, images) on QUAD_POINTS, 1.5 s."""
+    return run_cases(quad_case_file, tmp_path_factory.mktemp("cases") / "quadruped_cases.h5", images=True)

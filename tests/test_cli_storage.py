@@ -2,8 +2,11 @@
 
 import json
 import os
+import re
+import signal
 import subprocess
 import sys
+import threading
 
 import h5py
 import numpy as np
@@ -26,6 +29,30 @@ def run_cli(*args, env=None, check=True):
     if check and proc.returncode != 0:
         raise AssertionError(f"exit {proc.returncode}\n{proc.stdout}\n{proc.stderr}")
     return proc
+
+
+def kill_after_first_chunk(*args):
+    """Run the CLI and SIGKILL it from outside as soon as its progress bar shows a finished chunk (right after the
+    chunk was written: the next write is a whole chunk's simulation away). Returns the exit status."""
+    proc = subprocess.Popen([sys.executable, "-m", "mjxsweep", *args], stderr=subprocess.PIPE, stdout=subprocess.DEVNULL,
+                            env={**os.environ, "TQDM_MININTERVAL": "0"})
+    seen = []
+
+    def watch():
+        text = ""
+        while (c := proc.stderr.read(1)):
+            text += c.decode(errors="replace")
+            m = re.findall(r"\b(\d+)/(\d+) \[", text[-80:])
+            if m and 0 < int(m[-1][0]) < int(m[-1][1]) and not seen:
+                seen.append(m[-1])
+                os.kill(proc.pid, signal.SIGKILL)
+
+    t = threading.Thread(target=watch)
+    t.start()
+    code = proc.wait(timeout=600)
+    t.join()
+    assert seen, "the sweep finished before it could be killed"
+    return code
 
 
 @pytest.mark.parametrize("flags,field,fragment", [
@@ -124,27 +151,34 @@ def test_plot_command_redraws(cli_run, tmp_path):
     assert len(list(tmp_path.glob("*.png"))) == 3, proc.stdout
 
 
-def test_resume_after_kill_gives_identical_file(cli_run, tmp_path):
-    full, _ = cli_run
-    out = tmp_path / "leg.h5"
-    killed = run_cli("sweep", *TINY, "--out", str(out), "--chunk", "4", env={"MJXSWEEP_KILL_AFTER_CHUNK": "1"},
-                     check=False)
-    assert killed.returncode == -9 and not out.exists()
+def assert_same_file(a_path, b_path):
+    with h5py.File(a_path) as a, h5py.File(b_path) as b:
+        assert a.attrs["config_digest"] == b.attrs["config_digest"]
+        for name, ds in a.items():
+            if isinstance(ds, h5py.Dataset):
+                np.testing.assert_array_equal(ds[...], b[name][...], err_msg=name)
+        np.testing.assert_array_equal(a["trajectories/hip_height_m"][...], b["trajectories/hip_height_m"][...])
+
+
+@pytest.mark.parametrize("robot", ["leg", "quadruped"])
+def test_resume_after_a_kill_gives_an_identical_file(robot, tmp_path):
+    grid = TINY if robot == "leg" else ["--model", "quadruped", "--lam", "0,1", "--delay-ms", "0,20", "--freq-hz",
+                                        "100,1000", "--duty", "1", "--duration", "0.6"]
+    full, out = tmp_path / "full.h5", tmp_path / "x.h5"
+    run_cli("sweep", *grid, "--out", str(full), "--chunk", "2", "--no-plots")
+    assert kill_after_first_chunk("sweep", *grid, "--out", str(out), "--chunk", "2", "--no-plots") == -9
+    assert not out.exists()
     with h5py.File(out.with_name(out.name + ".partial")) as fh:
         done = fh["done"][...]
         assert 0 < done.sum() < done.size
-    resumed = run_cli("sweep", *TINY, "--out", str(out), "--chunk", "4", "--resume", "--no-plots")
-    assert "12 configurations" in resumed.stdout
-    with h5py.File(full) as a, h5py.File(out) as b:
-        assert a.attrs["config_digest"] == b.attrs["config_digest"]
-        for name in ("settling_time_s", "final_height_m", "viable", "status", "motor_energy_j", "peak_grf_n"):
-            np.testing.assert_array_equal(a[name][...], b[name][...])
-        np.testing.assert_array_equal(a["trajectories/hip_height_m"][...], b["trajectories/hip_height_m"][...])
+    resumed = run_cli("sweep", *grid, "--out", str(out), "--chunk", "2", "--resume", "--no-plots")
+    assert "configurations" in resumed.stdout
+    assert_same_file(full, out)
 
 
 def test_resume_refuses_other_config(tmp_path, capsys):
     out = tmp_path / "leg.h5"
-    run_cli("sweep", *TINY, "--out", str(out), "--chunk", "4", env={"MJXSWEEP_KILL_AFTER_CHUNK": "0"}, check=False)
+    kill_after_first_chunk("sweep", *TINY, "--out", str(out), "--chunk", "2", "--no-plots")
     other = [*TINY[:-1], "0.9"]  # another duration: another grid's results
     assert main(["sweep", *other, "--out", str(out), "--resume"]) == 2
     assert "belongs to another config" in capsys.readouterr().err

@@ -17,7 +17,12 @@ import pytest
 from mjxsweep import analysis as an
 from mjxsweep import link
 from mjxsweep.config import make_config
-from mjxsweep.model import leg_layout, load_model, standing_height
+from mjxsweep.robots import get_robot
+
+LEG = get_robot("leg")
+load_model = LEG.load
+leg_layout = LEG.layout
+standing_height = lambda layout, q: layout.standing_height(q)
 
 REL = 1e-6  # model quantities vs the hand-written kinematics (finite differences, ~1e-8 measured)
 G = 9.81
@@ -98,7 +103,7 @@ def test_touchdown_rate_is_plastic_impact(config, model):
     m, lay = model
     step, rate = link.touchdown(config)
     q_d = math.radians(config.knee_rest_deg)
-    fall = config.drop_height_m - standing_height(lay, q_d)
+    fall = config.scalar("drop_height_m") - standing_height(lay, q_d)
     assert step == round(math.sqrt(2 * fall / G) / config.timestep_s)
     v0 = math.sqrt(2 * G * fall)
     assert rate == pytest.approx(-v0 * hand_linearisation(m, q_d)[2], rel=REL)
@@ -117,9 +122,9 @@ def test_point_mass_part_is_analysis_leg_linearisation(config, model):
     body = mujoco.mj_name2id(point, mujoco.mjtObj.mjOBJ_BODY, "body")
     total = float(m.body_mass.sum())
     point.body_mass[body] = total
-    got = link.knee_linearisation(point, q, config.k_total, lay)
+    got = link.knee_linearisation(point, q, config.scalar("k_total"), lay)
     want = an.leg_linearisation(total, lay.segment_length_m, q, knee_damping=0.05, hip_damping=0.01,
-                                k_total=config.k_total)
+                                k_total=config.scalar("k_total"))
     for field in ("inertia", "damping", "mgl", "k_total"):
         assert getattr(got, field) == pytest.approx(getattr(want, field), rel=1e-8), field
     full = link.leg_pendulum(config)
@@ -130,19 +135,19 @@ def test_equilibrium_is_where_mujoco_settles(config, model):
     m, lay = model
     q_d = math.radians(config.knee_rest_deg)
     q_eq = link.equilibrium_knee(config)
-    assert config.k_total * (q_eq - q_d) == pytest.approx(-link.gravity_gradient(m, lay, q_eq), abs=1e-10)
+    assert config.scalar("k_total") * (q_eq - q_d) == pytest.approx(-link.gravity_gradient(m, lay, q_eq), abs=1e-10)
     # λ = 1 landing on MuJoCo C (spring only), as in the sweep's reference run
     d = mujoco.MjData(m)
     qpos, _ = link.standing_pose(m, lay, q_d)
     d.qpos[:] = qpos
-    d.qpos[lay.rail_qpos] = config.drop_height_m
+    d.qpos[lay.height_qpos] = config.scalar("drop_height_m")
     for _ in range(1500):
-        d.qfrc_applied[lay.knee_dof] = -config.k_total * (d.qpos[lay.knee_qpos] - q_d)
+        d.qfrc_applied[lay.knee_dof[0]] = -config.scalar("k_total") * (d.qpos[lay.knee_qpos[0]] - q_d)
         mujoco.mj_step(m, d)
-    assert d.qpos[lay.knee_qpos] == pytest.approx(q_eq, abs=1e-3)
+    assert d.qpos[lay.knee_qpos[0]] == pytest.approx(q_eq, abs=1e-3)
     # the measured hip sits lower than the rigid-contact kinematics (soft contact): inverting it over-bends the knee
-    assert d.qpos[lay.rail_qpos] < standing_height(lay, q_eq) - 1e-3
-    assert link.equilibrium_knee(config, d.qpos[lay.rail_qpos]) > q_eq + 0.02
+    assert d.qpos[lay.height_qpos] < standing_height(lay, q_eq) - 1e-3
+    assert link.equilibrium_knee(config, d.qpos[lay.height_qpos]) > q_eq + 0.02
     assert link.equilibrium_knee(config, standing_height(lay, 0.7)) == pytest.approx(0.7, abs=1e-12)
     with pytest.raises(ValueError, match="final_height_m"):
         link.equilibrium_knee(config, 0.0)
@@ -218,7 +223,7 @@ def test_linear_response_matches_closed_form_at_lambda_one(config, model):
     heights[step0:] = lay.leg_length_m * np.cos(0.5 * (q_eq + delta)) + lay.foot_radius_m
     assert heights[-1] == pytest.approx(standing_height(lay, q_eq + delta[-1]), abs=1e-15)
     final = heights[-int(round(config.final_window_s / dt)):].mean()
-    band = config.settle_band * (config.drop_height_m - standing_height(lay, q_eq))
+    band = config.settle_band * (config.scalar("drop_height_m") - standing_height(lay, q_eq))
     last_out = max(i for i in range(n) if not abs(heights[i] - final) <= band)
     assert res["settling_time_s"][2] == pytest.approx((last_out + 2) * dt, abs=1e-12)
     assert res["final_height_m"][2] == pytest.approx(final, abs=1e-9)

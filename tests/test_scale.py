@@ -9,9 +9,10 @@ import h5py
 import numpy as np
 import pytest
 
-from mjxsweep.config import make_config
+from mjxsweep.config import ConfigError, make_config
+from mjxsweep.grid import shard_range
 from mjxsweep.storage import StorageError, merge_shards
-from mjxsweep.sweep import run_sweep, shard_range, sweep_to_file
+from mjxsweep.sweep import run_sweep, sweep_to_file
 
 TINY = {"lam": [0.0, 0.5, 1.0], "delay_ms": [0.0, 40.0], "freq_hz": [100.0, 1000.0], "duty": [1.0], "duration_s": 0.8}
 
@@ -89,28 +90,28 @@ def test_pybullet_baseline_is_the_same_landing():
     pytest.importorskip("pybullet")
     import math
 
-    from mjxsweep.model import load_model
-    from mjxsweep.native import native_rollout
+    from mjxsweep.oracle import plain_rollout
     from mjxsweep.pybullet_leg import PyBulletLeg
+    from mjxsweep.robots import get_robot
 
     cfg = make_config({"duration_s": 1.0})
-    kw = dict(lam=1.0, k_total=cfg.k_total, q_ref=math.radians(cfg.knee_rest_deg), delay=0, period=1, on=1,
-              torque_limit=cfg.torque_limit_nm, drop_height_m=cfg.drop_height_m, n_steps=cfg.n_steps)
+    kw = dict(lam=1.0, k_total=cfg.k_total[0], q_ref=math.radians(cfg.knee_rest_deg), delay=0, period=1, on=1,
+              torque_limit=cfg.torque_limit_nm, drop_height_m=cfg.drop_height_m[0], n_steps=cfg.n_steps)
     leg = PyBulletLeg()
     pb = leg.drop(**kw)
     leg.close()
-    mj = native_rollout(load_model(), **kw)["heights"]
+    robot = get_robot("leg")
+    mj = plain_rollout(robot, robot.load(), **kw)["heights"]
     assert abs(pb[-1] - mj[-1]) < 5e-3 and pb.min() > 0.28
 
 
 def test_bench_runs_a_batch_in_chunks():
     import jax
 
-    from mjxsweep.bench import bench_mjx, run_bench
-    from mjxsweep.config import ConfigError
+    from mjxsweep.bench import bench_engine, run_bench
 
-    row = bench_mjx(10, make_config({"duration_s": 0.1, "final_window_s": 0.05}), jax.devices("cpu")[0], repeats=1,
-                    chunk=4)
+    row = bench_engine(10, make_config({"duration_s": 0.1, "final_window_s": 0.05}), "mjx", jax.devices("cpu"),
+                       repeats=1, chunk=4)
     assert (row["batch"], row["chunk"], row["n_chunks"], row["n_steps"]) == (10, 4, 3, 100)
     assert row["run_s"] > 0 and row["config_steps_per_s"] == pytest.approx(10 * 100 / row["run_s"])
     with pytest.raises(ConfigError, match="chunk: -1 is out of range"):
@@ -120,11 +121,14 @@ def test_bench_runs_a_batch_in_chunks():
 def test_gpu_chunk_is_capped_by_the_fastest_size_and_by_free_memory():
     from types import SimpleNamespace
 
-    from mjxsweep.sweep import GPU_MAX_CHUNK, auto_chunk_limit, bytes_per_config
+    from mjxsweep.robots import get_robot
+    from mjxsweep.sweep import auto_chunk_limit, bytes_per_config
 
+    leg, quad = get_robot("leg"), get_robot("quadruped")
     gpu = lambda limit, used=0: SimpleNamespace(platform="gpu",
                                                 memory_stats=lambda: {"bytes_limit": limit, "bytes_in_use": used})
-    assert auto_chunk_limit(gpu(64 * 2**30), 2000) == GPU_MAX_CHUNK == 65_536  # a large card: the measured optimum
-    small = auto_chunk_limit(gpu(2**30, used=2**28), 2000)  # 768 MiB free: half of it over the bytes per config
-    assert small == int(0.5 * (2**30 - 2**28) // bytes_per_config(2000)) < GPU_MAX_CHUNK
-    assert auto_chunk_limit(SimpleNamespace(platform="gpu", memory_stats=lambda: None), 2000) == 16_384
+    assert auto_chunk_limit(gpu(64 * 2**30), 2000, leg) == leg.gpu_chunk == 65_536  # a large card: the optimum
+    assert auto_chunk_limit(gpu(64 * 2**30), 2000, quad) == quad.gpu_chunk
+    small = auto_chunk_limit(gpu(2**30, used=2**28), 2000, leg)  # 768 MiB free: half of it over the bytes per config
+    assert small == int(0.5 * (2**30 - 2**28) // bytes_per_config(2000, leg)) < leg.gpu_chunk
+    assert auto_chunk_limit(SimpleNamespace(platform="gpu", memory_stats=lambda: None), 2000, leg) == 16_384

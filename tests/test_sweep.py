@@ -7,7 +7,10 @@ import pytest
 
 from mjxsweep.config import make_config
 from mjxsweep.metrics import Status
-from mjxsweep.sweep import leg_params, prepare, run_sweep, simulate_chunk
+from mjxsweep._mjx import mjx
+from mjxsweep.grid import points
+from mjxsweep.robots import get_robot
+from mjxsweep.sweep import prepare, run_params, run_sweep, simulate_chunk
 
 
 def grid_metric(result, name):
@@ -71,13 +74,19 @@ def test_same_size_grid_does_not_recompile(small_config, monkeypatch):
 
 
 def test_diverging_configuration_is_frozen_and_isolated():
+    import mujoco
+
     config = make_config({"duration_s": 0.5})
-    sim = prepare(config, history_len=8)
-    base = leg_params(config, np.array([0.5, 0.2, 0.8], np.float32), np.array([2, 3, 0]), np.array([1, 2, 4]),
-                      np.array([1, 1, 2]))
+    sim = prepare(config, get_robot("leg"), history_len=128)
+    d = mujoco.MjData(sim.mj_model)
+    d.qpos[:] = sim.qpos0
+    mujoco.mj_forward(sim.mj_model, d)
+    model, data0 = mjx.put_model(sim.mj_model), mjx.put_data(sim.mj_model, d)
+    base = run_params(config, points(config, lam=[0.5, 0.2, 0.8], delay_ms=[2, 3, 0], freq_hz=[1000, 500, 250],
+                                     duty=[1, 0.5, 0.5], drop_height_m=0.425, k_total=config.k_total[0]))
     poisoned = base._replace(k_passive=base.k_passive.at[1].set(jnp.nan))
-    clean = simulate_chunk(sim.model, sim.data0, base, sim.spec)
-    bad = simulate_chunk(sim.model, sim.data0, poisoned, sim.spec)
+    clean = simulate_chunk(model, data0, base, sim.spec)
+    bad = simulate_chunk(model, data0, poisoned, sim.spec)
     assert int(bad.acc.diverged_step[1]) >= 0 and int(clean.acc.diverged_step[1]) == -1
     assert np.all(np.isfinite(np.asarray(bad.heights)))  # frozen at the last finite state, never NaN
     for i in (0, 2):  # the neighbours are bit-identical to a run without the bad configuration

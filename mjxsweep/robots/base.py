@@ -107,8 +107,12 @@ class Robot:
     cpu_chunk: ClassVar[int] = 8192  # largest chunk on a CPU
     gpu_chunk: ClassVar[int] = 65_536  # largest chunk on a GPU (device memory may cap it lower)
 
+    def mjcf_path(self, path: str | Path | None = None) -> Path:
+        """`path`, else the robot's MJCF: `xml` in mjxsweep/models, or `xml` itself when it is an absolute path."""
+        return Path(path) if path else (Path(self.xml) if Path(self.xml).is_absolute() else model_path(self.xml))
+
     def load(self, path: str | Path | None = None, *, timestep_s: float | None = None) -> mujoco.MjModel:
-        return load_mjcf(path or model_path(self.xml), timestep_s=timestep_s)
+        return load_mjcf(self.mjcf_path(path), timestep_s=timestep_s)
 
     def layout(self, mj_model: mujoco.MjModel) -> Layout:
         raise NotImplementedError

@@ -1,6 +1,6 @@
 """Check the paper's headline statements on a finished single-leg sweep (the default grid).
 
-Usage: python benchmarks/headline.py outputs/leg_sweep.h5
+Usage: python scripts/headline.py outputs/leg_sweep.h5
 """
 
 import sys

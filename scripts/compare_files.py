@@ -2,7 +2,7 @@
 
 A differing `viable` verdict counts as "near a threshold" when, in either file, the settling time is within
 `--settle-margin` of max_settling_s or the final height within `--height-margin` of min_final_height_m.
-Usage: python benchmarks/compare_files.py A.h5 B.h5 [--settle-margin 0.02] [--height-margin 0.001]
+Usage: python scripts/compare_files.py A.h5 B.h5 [--settle-margin 0.02] [--height-margin 0.001]
 """
 
 import argparse

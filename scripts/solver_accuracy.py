@@ -1,6 +1,6 @@
 """Solver settings vs a converged MuJoCo C solve on the leg drop (max |Δ hip height| over 2 s, in mm).
 
-Usage: python benchmarks/solver_accuracy.py   (MuJoCo C columns: a few seconds on one core; the last column runs
+Usage: python scripts/solver_accuracy.py   (MuJoCo C columns: a few seconds on one core; the last column runs
 MJX with the shipped model's setting on the default JAX device)
 """
 
@@ -11,9 +11,11 @@ import numpy as np
 
 from mjxsweep.config import make_config
 from mjxsweep.grid import on_steps, period_steps
-from mjxsweep.model import load_model
-from mjxsweep.native import native_rollout
+from mjxsweep.oracle import plain_rollout
+from mjxsweep.robots import get_robot
 from mjxsweep.sweep import simulate_points
+
+LEG = get_robot("leg")
 
 POINTS = [(0.2, 0, 250, 0.25), (0.0, 25, 50, 0.5), (0.1, 35, 100, 0.5), (0.3, 30, 100, 0.25), (1.0, 0, 1000, 1.0)]
 NEWTON, CG = mujoco.mjtSolver.mjSOL_NEWTON, mujoco.mjtSolver.mjSOL_CG
@@ -24,18 +26,18 @@ SETTINGS = [("CG 2/4", CG, 2, 4), ("CG 4/8", CG, 4, 8), ("CG 8/8", CG, 8, 8), ("
 
 def heights(cfg, point, solver, iterations, ls_iterations):
     lam, delay_ms, freq, duty = point
-    m = load_model()
+    m = LEG.load()
     m.opt.solver, m.opt.iterations, m.opt.ls_iterations = solver, iterations, ls_iterations
     per = int(period_steps(np.array([freq]), cfg.timestep_s)[0])
     on = int(on_steps(np.array([per]), np.array([duty]), 1e-3, cfg.timestep_s)[0])
-    return native_rollout(m, lam=lam, k_total=cfg.k_total, q_ref=math.radians(cfg.knee_rest_deg), delay=delay_ms,
-                          period=per, on=on, torque_limit=cfg.torque_limit_nm, drop_height_m=cfg.drop_height_m,
-                          n_steps=cfg.n_steps)["heights"]
+    return plain_rollout(LEG, m, lam=lam, k_total=cfg.k_total[0], q_ref=math.radians(cfg.knee_rest_deg),
+                         delay=delay_ms, period=per, on=on, torque_limit=cfg.torque_limit_nm,
+                         drop_height_m=cfg.drop_height_m[0], n_steps=cfg.n_steps)["heights"]
 
 
 def main():
     cfg = make_config({})
-    shipped = load_model().opt
+    shipped = LEG.load().opt
     mjx_name = f"MJX {'Newton' if shipped.solver == NEWTON else 'CG'} {shipped.iterations}/{shipped.ls_iterations}"
     lam, delay, freq, duty = map(np.array, zip(*POINTS))
     mjx_heights = simulate_points(cfg, lam, delay, freq, duty)  # the shipped model on MJX, float32

@@ -1,0 +1,136 @@
+"""The quadruped's case file (validation by the one config system), `run_cases` end to end through the engine
+(HDF5, figures, snapshot images), the rest-angle calibration, and rendering without a GL backend."""
+
+import json
+import tomllib
+from pathlib import Path
+
+import pytest
+
+from mjxsweep import cases
+from mjxsweep.calibration import drop_reference
+from mjxsweep.cases import default_cases_path, load_cases, parse_cases, read_cases_file
+from mjxsweep.config import ConfigError
+from mjxsweep.robots import get_robot, robot_config
+
+STANDING_KNEE_DEG = 30.20  # the λ = 1 single leg's standing knee flexion, the quadruped's calibration target
+
+
+@pytest.fixture(scope="module")
+def run(quad_cases):
+    return quad_cases
+
+
+@pytest.fixture(scope="module")
+def mjx_run(quad_cases):
+    return {"file": read_cases_file(quad_cases["path"])}
+
+
+def test_cases_file_figures_and_images(run, mjx_run):
+    xr = pytest.importorskip("xarray")
+
+    f = mjx_run["file"]
+    assert f["data"]["case"].tolist() == [101, 102, 103]
+    assert f["data"]["paper_success"].tolist() == [-1, -1, -1]  # not reported in this case file
+    assert f["data"]["delay_s"].tolist() == pytest.approx([0.0, 0.0, 0.012])
+    assert f["attrs"]["format"] == "mjxsweep.quadruped_cases/1" and "mujoco" in f["attrs"]["versions"]
+    assert json.loads(f["attrs"]["timings"])["compile_s"] > 0 and f["config"]["criteria"]["final_window_s"] == 0.3
+    with xr.open_dataset(run["path"], engine="h5netcdf") as ds:
+        assert ds["final_height_m"].dims == ("case",) and ds["base_height_m"].dims == ("case", "time_s")
+        assert ds["final_height_m"].attrs["units"] == "m"
+    assert [Path(p).name for p in run["figures"]] == [f"quadruped_case{n}.png" for n in (101, 102, 103)]
+    assert all(Path(p).stat().st_size > 10_000 for p in run["figures"])
+    if run["images_note"]:  # no GL backend on this machine: skipped with a one-line reason
+        assert run["images"] == [] and "\n" not in run["images_note"]
+    else:
+        assert [Path(p).name for p in run["images"][:2]] == ["quadruped_case101_t0.png", "quadruped_case101_t1.5.png"]
+        assert all(Path(p).is_file() for p in run["images"]) and len(run["images"]) == 6
+    assert [r["agrees_with_paper"] for r in run["rows"]] == [None, None, None]
+
+
+def test_calibrated_rest_angle_gives_the_legs_standing_knee():
+    cf = load_cases()
+    quad = robot_config({"drop_height_m": [0.35], "duration_s": 3.0, "final_window_s": 0.4}, "quadruped")
+    assert quad.knee_rest_deg == cf.config.knee_rest_deg
+    assert drop_reference(quad.knee_rest_deg, quad)["standing_knee_deg"] == pytest.approx(STANDING_KNEE_DEG, abs=0.05)
+
+
+# ------------------------------------------------------------------------------------------------ case file
+
+
+def test_shipped_case_file_has_the_papers_seven_cases():
+    cf = load_cases()
+    assert [c.case for c in cf.cases] == [1, 2, 3, 4, 5, 6, 7]
+    assert [c.paper_success for c in cf.cases] == [True, False, True, False, True, False, True]
+    assert [(c.k_total, c.lam, c.freq_hz, c.delay_ms, c.drop_height_m) for c in cf.cases][4] == (2.5076, 0.67, 200, 27, 1.0)
+    assert all(c.duty == 1.0 for c in cf.cases)
+    assert cf.config.duration_s == 10.0 and cf.snapshot_s == (0.0, 4.0, 10.0) and cf.config.robot == "quadruped"
+
+
+def _raw():
+    with default_cases_path().open("rb") as fh:
+        return tomllib.load(fh)
+
+
+def _with_case3(**changes):
+    raw = _raw()
+    raw["case"][2] = raw["case"][2] | changes
+    return raw
+
+
+@pytest.mark.parametrize("raw, expected", [
+    (_with_case3(lam=1.5), "case 3: lam: 1.5 is out of range; allowed: 0 <= lam <= 1"),
+    (_with_case3(delay_ms=-5), "case 3: delay_ms: -5.0 is out of range; allowed: 0 <= delay_ms"),
+    (_with_case3(freq_hz=2000), "case 3: freq_hz: 2000.0 is out of range; allowed: 0 < freq_hz <= 1000 Hz"),
+    (_with_case3(duty=25), "case 3: duty: 25.0 is out of range; allowed: 0 < duty <= 1"),
+    (_with_case3(k_total=0), "case 3: k_total: 0.0 is out of range"),
+    (_with_case3(delay_ms=20000), "case 3: delay_ms: 20000.0 is out of range"),
+    (_with_case3(drop_height_m=0.2), "case 3: drop_height_m: 0.2 is out of range; allowed: 0.325 .. 10 m"),
+    (_with_case3(lamda=0.5), "case 3: lamda: unknown key; did you mean 'lam'?"),
+    (_with_case3(paper_success="yes"), "case 3: paper_success: expected true or false, got 'yes'"),
+    (_with_case3(lam="half"), "case 3: lam: expected a number, got 'half'"),
+    (_with_case3(case=2), "case 2: case: the number appears more than once"),
+])
+def test_case_file_rejects_bad_cases(raw, expected):
+    with pytest.raises(ConfigError) as err:
+        parse_cases(raw)
+    msg = str(err.value)
+    assert msg.startswith(expected), msg
+    assert "\n" not in msg
+
+
+def test_case_file_rejects_missing_fields_and_unknown_tables():
+    raw = _raw()
+    del raw["case"][3]["lam"]
+    with pytest.raises(ConfigError, match=r"^case 4: lam: missing"):
+        parse_cases(raw)
+    raw = _raw()
+    raw["critera"] = raw.pop("criteria")
+    with pytest.raises(ConfigError, match=r"^case file: critera: unknown key; did you mean 'criteria'\?"):
+        parse_cases(raw)
+    raw = _raw()
+    raw["criteria"]["max_tilt_deg"] = 5
+    with pytest.raises(ConfigError, match=r"^criteria: max_tilt_deg: unknown key; did you mean 'max_final_tilt_deg'\?"):
+        parse_cases(raw)
+    raw = _raw()
+    raw["settings"]["duration_s"] = -1
+    with pytest.raises(ConfigError, match=r"^settings: duration_s: -1.0 is out of range"):
+        parse_cases(raw)
+
+
+def test_missing_case_file_is_a_config_error(tmp_path):
+    with pytest.raises(ConfigError, match="does not exist"):
+        load_cases(tmp_path / "nope.toml")
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[[case]\n")
+    with pytest.raises(ConfigError, match="not valid TOML"):
+        load_cases(bad)
+
+
+def test_rendering_without_a_gl_backend_is_skipped_not_fatal(monkeypatch):
+    monkeypatch.delenv("MUJOCO_GL", raising=False)
+    monkeypatch.setattr(cases, "GL_BACKENDS", ("no-such-backend",))
+    m = get_robot("quadruped").load()
+    paths, note = cases.render_snapshots(m, m.qpos0[None, None, :], [["/nonexistent/x.png"]])
+    assert paths == [] and note.startswith("images skipped: no offscreen GL backend works")
+    assert "\n" not in note
