@@ -43,13 +43,11 @@ def calibrate_rest_angle(target_compression: float = 0.10, config: SweepConfig |
     return drop_reference(round(deg, 2), config) | {"target_compression": target_compression}
 
 
-def calibrate_knee_rest(target_knee_deg: float | None = None, lo_deg: float = 15.0, hi_deg: float = 35.0) -> float:
+def calibrate_knee_rest(target_knee_deg: float = 30.20, lo_deg: float = 15.0, hi_deg: float = 35.0) -> float:
     """Rest angle (deg, to 0.01°) at which the λ = 1 quadruped, dropped low (0.35 m) and left 4 s, stands with its
-    knees at `target_knee_deg` (default: the standing knee flexion of the calibrated λ = 1 leg). Seconds on
-    MuJoCo C."""
-    if target_knee_deg is None:
-        leg = make_config()
-        target_knee_deg = drop_reference(leg.knee_rest_deg, leg)["standing_knee_deg"]
+    knees at `target_knee_deg`. The default is the calibrated leg's standing knee flexion as its final hip height
+    gives it, 2·acos((0.321 − 0.012)/0.32) = 30.20° (the simulated leg's knee, 1.9 mm deeper in the soft contact,
+    stands at 27.2°; docs/quadruped.md). Seconds on MuJoCo C."""
     quad = robot_config({"drop_height_m": [0.35], "duration_s": 4.0, "final_window_s": 0.5}, "quadruped")
     deg = brentq(lambda d: drop_reference(d, quad)["standing_knee_deg"] - target_knee_deg, lo_deg, hi_deg, xtol=0.005)
     return round(deg, 2)

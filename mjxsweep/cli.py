@@ -238,14 +238,13 @@ def build_parser() -> argparse.ArgumentParser:
                        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     _add_sweep_args(p)
     p.add_argument("--out", default=None, help="HDF5 output path (default outputs/ROBOT_sweep.h5)")
-    p.add_argument("--resume", action="store_true", help="continue an interrupted sweep from OUT.partial")
-    p.add_argument("--force", action="store_true", help="overwrite an existing output file")
-    p.add_argument("--no-plots", action="store_true", help="skip the figures")
-    p.add_argument("--no-dedupe", action="store_true", help="simulate every configuration, also those identical to "
-                   "their neighbour (same λ and whole-step delay, period and motor window; any of them at λ = 1)")
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
-    p.add_argument("--dry-run", action="store_true", help="print the grid size, chunk plan, memory and time estimates; "
-                   "run nothing")
+    for flag, text in (("--resume", "continue an interrupted sweep from OUT.partial"),
+                       ("--force", "overwrite an existing output file"), ("--no-plots", "skip the figures"),
+                       ("--no-dedupe", "simulate every configuration, also those identical to their neighbour (same "
+                                       "λ and whole-step delay, period and motor window; any of them at λ = 1)"),
+                       ("--quiet", "no progress bar"),
+                       ("--dry-run", "print the grid size, chunk plan, memory and time estimates; run nothing")):
+        p.add_argument(flag, action="store_true", help=text)
     p.add_argument("--shard", metavar="i/N", help="compute only shard i of N of the grid (0-based) into OUT; join the "
                    "shard files with `mjxsweep merge`")
     p.add_argument("--n-devices", type=int, metavar="N", help="shard each chunk over the first N devices of the "

@@ -13,7 +13,7 @@
   <compiler angle="radian" autolimits="true"/>
   <!-- 1 ms step as in leg.xml; CG with 10 iterations / 10 line-search steps instead of 2 / 4: with 2 / 4 the
        base height of the pitching landings (paper cases 4-7) is 9-190 mm off a converged MuJoCo C solve
-       (100 iterations); with 10 / 10 at most 0.07 mm (docs/quadruped.md, quadruped_model.solver_check). -->
+       (100 iterations); with 10 / 10 at most 0.07 mm (docs/quadruped.md, scripts/quadruped_solver_check.py). -->
   <option timestep="0.001" iterations="10" ls_iterations="10" solver="CG" cone="pyramidal"/>
   <visual>
     <global offwidth="640" offheight="480"/>
