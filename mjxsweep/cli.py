@@ -21,6 +21,7 @@ from .cases import format_case_table, load_cases, run_cases
 from .compare import compare_measured
 from .config import PRESETS, ConfigError, load_toml, parse_spec
 from .grid import flat_grid
+from .metrics import STATUS_TABLE
 from .plots import analytic_overlay, plot_file
 from .robots import ROBOTS, ModelError, robot_config
 from .storage import StorageError, check_writable, merge_shards, read_results
@@ -87,16 +88,18 @@ def _summary(result: dict) -> str:
         f"{n_sim * cfg.n_steps / max(t.get('run_s', 1e-9), 1e-9):.3g} simulated configuration-steps/s)",
         f"output      {result['path']}",
     ]
-    status = np.bincount(np.asarray(result["metrics"]["status"], int), minlength=4)
+    counts = np.bincount(np.asarray(result["metrics"]["status"], int), minlength=4)
+    status = "status      " + ", ".join(f"{STATUS_TABLE[c].replace('_', ' ')} {n}" for c, n in enumerate(counts)
+                                        if n or c < 4)
     if shard:
-        lines.append(f"status      ok {status[0]}, not settled {status[1]}, fell {status[2]}, diverged {status[3]}")
+        lines.append(status)
         return "\n".join(lines)
     lines.append("viable share (rows: duty, columns: frequency in Hz)")
     share = viable_share(cfg, result["metrics"]["viable"])
     lines.append("  duty " + "".join(f"{f:>9g}" for f in cfg.freq_hz))
     for j, d in enumerate(cfg.duty):
         lines.append(f"  {d:4.0%} " + "".join(f"{share[i, j]:9.1%}" for i in range(len(cfg.freq_hz))))
-    lines.append(f"status      ok {status[0]}, not settled {status[1]}, fell {status[2]}, diverged {status[3]}")
+    lines.append(status)
     return "\n".join(lines)
 
 

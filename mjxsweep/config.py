@@ -61,8 +61,9 @@ class SweepConfig:
 
     @property
     def dims(self) -> tuple[str, ...]:
-        """The grid's axes in order: lam, delay_ms, freq_hz, duty, then drop_height_m and k_total when swept."""
-        return AXES + tuple(a for a in EXTRA_AXES if len(getattr(self, a)) > 1)
+        """The grid's axes in order: drop_height_m and k_total when swept (outermost, so that identical neighbours
+        still form runs), then lam, delay_ms, freq_hz, duty."""
+        return tuple(a for a in EXTRA_AXES if len(getattr(self, a)) > 1) + AXES
 
     @property
     def grid_shape(self) -> tuple[int, ...]:
@@ -88,7 +89,7 @@ class SweepConfig:
 
 
 AXES = ("lam", "delay_ms", "freq_hz", "duty")
-EXTRA_AXES = ("drop_height_m", "k_total")  # axes that become grid dimensions only when given more than one value
+EXTRA_AXES = ("drop_height_m", "k_total")  # axes that become (leading) grid dimensions only with several values
 
 # Named grids. 'dense': λ step 0.01 × delay 1 ms × 15 frequencies 20–1000 Hz (roughly log-spaced, each a whole
 # number of 1 ms steps) × duty 10–100 % = 101 × 71 × 15 × 10 = 1 075 650 configurations.

@@ -50,7 +50,7 @@ def _grid(data: dict[str, Any]):
     """The four core axes and the maps; a swept drop height or K_total is shown at its first value."""
     ax = data["axes"]
     m = data["metrics"]
-    first = lambda a: a[(...,) + (0,) * (a.ndim - 4)] if a.ndim > 4 else a
+    first = lambda a: a[(0,) * (a.ndim - 4)]
     return (ax["lam"], ax["delay_s"] * 1e3, ax["freq_hz"], ax["duty"], first(m["settling_time_s"]),
             first(m["viable"]).astype(bool))
 

@@ -463,8 +463,8 @@ def default_trajectory_rows(config: SweepConfig) -> np.ndarray:
     il = near(config.lam, (0.0, 0.3, 0.5, 0.7, 1.0))
     idl = near(config.delay_ms, (0.0, 20.0, 40.0, 60.0))
     jf, jd = int(np.argmax(config.freq_hz)), int(np.argmax(config.duty))
-    rest = (0,) * (len(config.dims) - 4)
-    return np.array([np.ravel_multi_index((a, b, jf, jd, *rest), config.grid_shape) for a in il for b in idl],
+    lead = (0,) * (len(config.dims) - 4)
+    return np.array([np.ravel_multi_index((*lead, a, b, jf, jd), config.grid_shape) for a in il for b in idl],
                     dtype=np.int64)
 
 
@@ -539,7 +539,7 @@ def simulate_points(config: SweepConfig, lam, delay_ms, freq_hz, duty, drop_heig
 def viable_share(config: SweepConfig, viable_flat: np.ndarray) -> np.ndarray:
     """Share of viable configurations per (frequency, duty): shape (n_freq, n_duty) (full grids only)."""
     shape = config.grid_shape
-    return np.asarray(viable_flat, bool).reshape(shape).mean(axis=(0, 1) + tuple(range(4, len(shape))))
+    return np.asarray(viable_flat, bool).reshape(shape).mean(axis=tuple(range(len(shape) - 2)))
 
 
 # Measured configuration-steps per second of the leg (BENCHMARKS.md: 2-core CPU; one H100 in 65 536-row chunks),

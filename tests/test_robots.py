@@ -91,7 +91,7 @@ def test_the_test_robot_on_mjx_matches_mujoco_c():
 
 def test_a_swept_drop_height_is_a_grid_dimension_with_a_reference_each(tmp_path):
     config = robot_config({**TINY, "lam": [0.5, 1.0], "drop_height_m": [0.35, 0.45]}, Biped())
-    assert config.dims[-1] == "drop_height_m" and config.grid_shape == (2, 2, 2, 1, 2)
+    assert config.dims[0] == "drop_height_m" and config.grid_shape == (2, 2, 2, 2, 1)
     out = tmp_path / "b.h5"
     sweep_to_file(config, out, robot=Biped(), backend="native", progress=False)
     data = read_results(out)
@@ -99,4 +99,6 @@ def test_a_swept_drop_height_is_a_grid_dimension_with_a_reference_each(tmp_path)
     ref = data["reference"]["all"]
     assert ref["metrics"]["drop_height_m"].tolist() == [0.35, 0.45] and ref["heights"].shape[0] == 2
     low = data["metrics"]["min_height_m"]
-    assert np.all(low[..., 1] < low[..., 0])  # dropped from higher, lands deeper
+    assert np.all(low[1] < low[0])  # dropped from higher, lands deeper
+    final = data["metrics"]["final_height_m"]  # λ = 1 ignores the controller: one run per drop height (dedupe)
+    np.testing.assert_array_equal(final[:, 1], np.broadcast_to(final[:, 1, :1, :1], final[:, 1].shape))
