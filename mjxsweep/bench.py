@@ -26,7 +26,8 @@ from .oracle import plain_rollout
 from .pybullet_leg import PyBulletLeg, available as pybullet_available
 from .robots import get_robot, robot_config
 from .storage import versions
-from .sweep import auto_chunk_limit, describe_devices, make_backend, make_plan, pick_devices, run_params
+from .backends import describe_devices, make_backend, pick_devices, run_params
+from .plan import auto_chunk_limit, make_plan
 
 
 def measure(fn: Callable[[], object], *, warmup: int = 0, repeats: int = 1) -> dict[str, float]:

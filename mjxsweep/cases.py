@@ -30,7 +30,8 @@ from .grid import points
 from .metrics import STATUS_TABLE
 from .robots import get_robot, robot_config
 from .storage import check_writable, metric_specs, now, write_gridded
-from .sweep import pick_devices, run_sweep
+from .backends import pick_devices
+from .sweep import run_sweep
 
 CASES_TOML = "quadruped_cases.toml"
 FORMAT_CASES = "mjxsweep.quadruped_cases/1"

@@ -20,7 +20,7 @@ from mjxsweep.config import make_config
 from mjxsweep.fast_step import MAX_UNROLLED, FastOptions, cho_solve_upper, cholesky_upper, fast_step
 from mjxsweep.robots import get_robot
 from mjxsweep.rollout import physics_step
-from mjxsweep.sweep import prepare, run_params, simulate_chunk
+from mjxsweep.backends import prepare, run_params, simulate_chunk
 
 CHOLESKY_CALL = re.compile(r"custom_call @?\w*(potrf|trsm|cholesky)", re.IGNORECASE)
 

@@ -122,7 +122,7 @@ def test_gpu_chunk_is_capped_by_the_fastest_size_and_by_free_memory():
     from types import SimpleNamespace
 
     from mjxsweep.robots import get_robot
-    from mjxsweep.sweep import auto_chunk_limit, bytes_per_config
+    from mjxsweep.plan import auto_chunk_limit, bytes_per_config
 
     leg, quad = get_robot("leg"), get_robot("quadruped")
     gpu = lambda limit, used=0: SimpleNamespace(platform="gpu",

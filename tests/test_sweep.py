@@ -10,7 +10,8 @@ from mjxsweep.metrics import Status
 from mjxsweep._mjx import mjx
 from mjxsweep.grid import points
 from mjxsweep.robots import get_robot
-from mjxsweep.sweep import prepare, run_params, run_sweep, simulate_chunk
+from mjxsweep.backends import prepare, run_params, simulate_chunk
+from mjxsweep.sweep import run_sweep
 
 
 def grid_metric(result, name):
@@ -56,7 +57,7 @@ def test_status_is_consistent_with_metrics(small_sweep, small_config):
 
 
 def test_same_size_grid_does_not_recompile(small_config, monkeypatch):
-    import mjxsweep.sweep as sweep_module
+    import mjxsweep.backends as sweep_module
 
     traces = []
     real = sweep_module.rollout
@@ -127,7 +128,7 @@ def test_dedupe_gives_the_same_metrics_as_simulating_everything(small_config, sm
 def test_program_cache_skips_tracing_on_a_rerun(small_config, tmp_path, monkeypatch):
     import jax
 
-    import mjxsweep.sweep as sweep_module
+    import mjxsweep.backends as sweep_module
 
     pytest.importorskip("flatbuffers")
     traces = []

@@ -9,7 +9,6 @@ the CLI stay as they are.
 from __future__ import annotations
 
 import dataclasses
-import math
 from importlib import resources
 from pathlib import Path
 from typing import Any, ClassVar, NamedTuple
