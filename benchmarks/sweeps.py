@@ -22,6 +22,7 @@ from mjxsweep.bench import measure, write_json
 CASES = {  # name -> command arguments (after `python -m mjxsweep`)
     "paper_cold": ["sweep", "--no-plots", "--quiet", "--force"],
     "paper_warm": ["sweep", "--no-plots", "--quiet", "--force"],  # the same again: the caches are warm now
+    "paper_mjx": ["sweep", "--backend", "mjx", "--no-plots", "--quiet", "--force"],  # a CPU's non-default backend
     "dense": ["sweep", "--preset", "dense", "--no-plots", "--quiet", "--force"],
     "bench_1m": ["bench", "--batch", "1048576", "--repeats", "2", "--native", "0", "--pybullet", "0"],
     "quadruped_cases": ["quadruped", "--no-images"],
@@ -52,8 +53,8 @@ def run(tree: Path, cache: Path, out: Path, args: list[str]) -> dict:
         if m:
             row.update(chunks=m[-1][1], compile_s=float(m[-1][2]), run_s=float(m[-1][3]), rate=float(m[-1][4]))
     if args[0] == "quadruped":
-        row["verdicts"] = "".join("s" if "| success |" in line.split("|", 7)[-1][:12] else "f"
-                                  for line in text.splitlines() if line.startswith("| ") and line[2].isdigit())
+        cells = [line.split("|") for line in text.splitlines() if line.startswith("| ") and line[2].isdigit()]
+        row["verdicts"] = "".join("s" if c[7].strip() == "success" else "f" for c in cells)  # column "ours"
     if m := re.search(r"^status\s+(.*)$", text, re.M):
         row["status"] = m.group(1)
     if m := re.search(r"^device\s+(.*?),", text, re.M):
@@ -64,7 +65,8 @@ def run(tree: Path, cache: Path, out: Path, args: list[str]) -> dict:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--tree", action="append", default=[], help="NAME=PATH of a tree with a mjxsweep package")
-    parser.add_argument("--case", action="append", choices=tuple(CASES), help="default: all, in order")
+    parser.add_argument("--case", action="append", choices=tuple(CASES),
+                        help="default: all but paper_mjx, in order")
     parser.add_argument("--repeats", type=int, default=1, help="runs of each case per tree (each a new process)")
     parser.add_argument("--json", help="write the rows as JSON")
     parser.add_argument("--keep", help="keep each tree's result files here, as TREE/CASE.h5")
@@ -72,7 +74,7 @@ def main() -> None:
     trees = dict(t.split("=", 1) for t in args.tree) or {"new": "."}
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
-        for case in args.case or list(CASES):
+        for case in args.case or [c for c in CASES if c != "paper_mjx"]:
             for _ in range(args.repeats):
                 for name, path in trees.items():
                     work = Path(tmp) / name
