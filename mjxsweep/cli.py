@@ -6,6 +6,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import signal
 import sys
 import warnings
 from pathlib import Path
@@ -17,6 +18,7 @@ from . import analysis as an
 from .analysis_report import run_analysis, scalar_report
 from .bench import format_table, run_bench
 from .calibration import calibrate_rest_angle
+from .chunkstore import partial_dir
 from .cases import format_case_table, load_cases, run_cases
 from .compare import compare_measured
 from .config import PRESETS, ConfigError, load_toml, parse_spec
@@ -106,6 +108,9 @@ def _summary(result: dict) -> str:
 def cmd_sweep(args: argparse.Namespace) -> int:
     config = _config_from_args(args)
     args.out = args.out or f"outputs/{config.robot}_sweep.h5"
+    if args.resume and Path(args.out).is_file() and not partial_dir(Path(args.out)).exists():
+        print(f"resume: {args.out} is complete; nothing to do")
+        return 0
     flat_grid(config)  # rounding warnings (delays, periods) now, before anything compiles
     shard = _parse_shard(args.shard)
     if not args.dry_run:
@@ -241,8 +246,8 @@ def build_parser() -> argparse.ArgumentParser:
                        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     _add_sweep_args(p)
     p.add_argument("--out", default=None, help="HDF5 output path (default outputs/ROBOT_sweep.h5)")
-    for flag, text in (("--resume", "continue an interrupted sweep from OUT.partial"),
-                       ("--force", "overwrite an existing output file"), ("--no-plots", "skip the figures"),
+    for flag, text in (("--resume", "continue an interrupted sweep from the chunks stored in OUT.partial/"),
+                       ("--force", "overwrite an existing output file and discard an interrupted sweep's OUT.partial/"), ("--no-plots", "skip the figures"),
                        ("--no-dedupe", "simulate every configuration, also those identical to their neighbour (same "
                                        "λ and whole-step delay, period and motor window; any of them at λ = 1)"),
                        ("--quiet", "no progress bar"),
@@ -325,18 +330,39 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+class Stopped(BaseException):
+    """SIGTERM or SIGHUP, raised in the main thread like SIGINT's KeyboardInterrupt."""
+
+    def __init__(self, signum: int):
+        super().__init__(signal.Signals(signum).name)
+        self.signum = signum
+
+
+def _stop(signum, _frame):
+    raise Stopped(signum)
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     warnings.simplefilter("default")
     warnings.formatwarning = lambda msg, cat, *a, **k: f"warning: {msg}\n"
+    previous = {s: signal.signal(s, _stop) for s in (signal.SIGTERM, signal.SIGHUP)}
+    kept = ("; the finished chunks are kept in OUT.partial/: rerun the same command with --resume"
+            if args.command == "sweep" else "")
     try:
         return args.func(args)
     except (ConfigError, ModelError, StorageError, ValueError) as err:
         print(f"mjxsweep: error: {err}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        print("mjxsweep: interrupted; finished chunks are kept in the .partial file (rerun with --resume)", file=sys.stderr)
+        print(f"mjxsweep: interrupted (SIGINT){kept}", file=sys.stderr)
         return 130
+    except Stopped as stop:
+        print(f"mjxsweep: stopped by {stop}{kept}", file=sys.stderr)
+        return 128 + stop.signum
+    finally:
+        for s, handler in previous.items():
+            signal.signal(s, handler)
 
 
 if __name__ == "__main__":

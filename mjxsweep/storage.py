@@ -1,4 +1,5 @@
-"""HDF5 results: a `.partial` file written chunk by chunk, then the finished file, renamed into place atomically.
+"""HDF5 results: the finished file and shard files, each written to a temporary sibling and renamed into place
+(the partial results of a running sweep are chunkstore.py's).
 
 Finished file layout, the same for every robot (opens with `xarray.open_dataset(path, engine="h5netcdf")`):
   axis datasets `lam`, `delay_s`, `freq_hz`, `duty` (and `drop_height_m`, `k_total` when swept; HDF5 dimension
@@ -26,7 +27,7 @@ import h5py
 import numpy as np
 
 from .config import SweepConfig, make_config
-from .grid import AXIS_UNITS, STORED, axis_values, shard_range
+from .grid import AXIS_UNITS, STORED, axis_values
 from .metrics import METRICS, STATUS_TABLE
 from .robots import Robot, get_robot
 
@@ -35,10 +36,6 @@ FORMAT = "mjxsweep.leg_sweep/1"  # the name dates from the leg; every robot's sw
 
 class StorageError(RuntimeError):
     """An output file is foreign, half-written, or belongs to another config."""
-
-
-def partial_path(path: Path) -> Path:
-    return path.with_name(path.name + ".partial")
 
 
 def config_digest(config: SweepConfig) -> str:
@@ -93,133 +90,40 @@ def check_writable(path: Path, force: bool) -> None:
 
 
 def describe_file(path: Path) -> str:
-    """'a finished mjxsweep file', 'an mjxsweep shard file', 'a half-written mjxsweep file', 'a foreign HDF5 file'
-    or 'not an HDF5 file'."""
+    """'a finished mjxsweep file', 'an mjxsweep shard file', 'a foreign HDF5 file' or 'not an HDF5 file'."""
     try:
         with h5py.File(path, "r") as fh:
             fmt = fh.attrs.get("format")
     except OSError:
         return "not an HDF5 file"
-    return {FORMAT: "a finished mjxsweep file", FORMAT + "+shard": "an mjxsweep shard file",
-            FORMAT + "+partial": "a half-written mjxsweep file"}.get(fmt, "a foreign HDF5 file")
+    return {FORMAT: "a finished mjxsweep file", FORMAT + "+shard": "an mjxsweep shard file"}.get(
+        fmt, "a foreign HDF5 file")
 
 
-class PartialWriter:
-    """The `.partial` file of a running sweep: flat metric datasets, a `done` mask, the reference, trajectories."""
-
-    def __init__(self, path: Path, config: SweepConfig, *, resume: bool, shard: tuple[int, int] | None = None,
-                 robot: Robot | None = None):
-        self.path = Path(path)
-        self.robot = robot
-        self.partial = partial_path(self.path)
-        self.config = config
-        self.shard = shard
-        n = config.n_configs
-        digest = config_digest(config)
-        shard_text = "" if shard is None else f"{shard[0]}/{shard[1]}"
-        if resume and self.partial.exists():
-            try:
-                self.fh = h5py.File(self.partial, "r+")
-            except OSError:
-                raise StorageError(f"resume: {self.partial} is damaged or not an HDF5 file; delete it or pass --force") from None
-            if self.fh.attrs.get("format") != FORMAT + "+partial":
-                self.fh.close()
-                raise StorageError(f"resume: {self.partial} is not an mjxsweep partial file")
-            theirs = self.fh.attrs.get("config_digest")
-            if self.fh.attrs.get("shard", "") != shard_text:
-                self.fh.close()
-                raise StorageError(f"resume: {self.partial} is shard {self.fh.attrs.get('shard') or 'none'!s}, not "
-                                   f"{shard_text or 'the whole grid'}")
-            if theirs != digest:
-                self.fh.close()
-                raise StorageError(f"resume: {self.partial} belongs to another config (digest {theirs} != {digest}); "
-                                   "rerun with the same flags, or drop --resume to start over")
-            return
-        if self.partial.exists() and not resume:
-            self.partial.unlink()
-        self.fh = h5py.File(self.partial, "w")
-        self.fh.attrs["format"] = FORMAT + "+partial"
-        self.fh.attrs["config_digest"] = digest
-        self.fh.attrs["config"] = json.dumps(config.to_dict())
-        self.fh.attrs["start_time"] = now()
-        self.fh.attrs["shard"] = shard_text
-        self.fh.create_dataset("done", shape=(n,), dtype=bool, fillvalue=False)
-        self.fh.create_group("metrics")
-        self.fh.create_group("trajectories")
-        self.fh.flush()
-
-    @property
-    def done(self) -> np.ndarray:
-        return self.fh["done"][...]
-
-    @property
-    def reference(self) -> dict[str, Any] | None:
-        """The λ = 1 pre-pass: {"metrics": name -> (n_refs,), "heights": (n_refs, T)}, or None."""
-        return _read_reference(self.fh)
-
-    def write_references(self, metrics: dict[str, np.ndarray], heights: np.ndarray) -> None:
-        if "reference" in self.fh:
-            del self.fh["reference"]
-        _write_reference(self.fh, {"metrics": metrics, "heights": heights})
-        self.fh.flush()
-
-    def write_chunk(self, start: int, stop: int, metrics: dict[str, np.ndarray], trajectories: dict[int, np.ndarray]) -> None:
-        """Store flat rows [start, stop) and mark them done; the data is flushed before `done` is set."""
-        g = self.fh["metrics"]
-        for k, v in metrics.items():
-            if k not in g:
-                g.create_dataset(k, shape=(self.config.n_configs,), dtype=v.dtype)
-            g[k][start:stop] = v
-        for idx, h in trajectories.items():
-            name = str(idx)
-            if name in self.fh["trajectories"]:
-                del self.fh["trajectories"][name]
-            self.fh["trajectories"].create_dataset(name, data=np.asarray(h, np.float32))
-        self.fh.flush()
-        self.fh["done"][start:stop] = True
-        self.fh.flush()
-
-    def read_all(self) -> tuple[dict[str, np.ndarray], dict[int, np.ndarray]]:
-        metrics = {k: v[...] for k, v in self.fh["metrics"].items()}
-        traj = {int(k): v[...] for k, v in self.fh["trajectories"].items()}
-        return metrics, traj
-
-    def close(self) -> None:
-        if self.fh.id.valid:
-            self.fh.close()
-
-    def finalize(self, attrs: dict[str, Any], traj_dt_s: float, out_path: Path | None = None,
-                 contents: tuple[dict, dict] | None = None) -> Path:
-        """Write the finished file next to the target, rename it into place, delete the partial file.
-
-        A shard's partial file is itself the shard file: it is stamped and renamed into place.
-        """
-        if self.shard is not None:
-            return self._finalize_shard(attrs, traj_dt_s, Path(out_path or self.path))
-        if not self.done.all():
-            raise StorageError(f"{self.partial}: {int((~self.done).sum())} configurations are not computed yet")
-        metrics, traj = contents or self.read_all()  # a caller that already read them passes them in
-        ref = self.reference
-        attrs = {"start_time": self.fh.attrs["start_time"], **attrs}
-        self.close()
-        target = Path(out_path or self.path)
-        write_results(target, self.config, metrics, ref, traj, traj_dt_s, attrs, robot=self.robot)
-        self.partial.unlink()
-        return target
-
-
-    def _finalize_shard(self, attrs: dict[str, Any], traj_dt_s: float, target: Path) -> Path:
-        lo, hi = shard_range(self.config.n_configs, self.shard)
-        if not self.done[lo:hi].all():
-            raise StorageError(f"{self.partial}: shard {self.shard[0]}/{self.shard[1]} is not complete")
-        provenance = {"versions": versions(), "git_commit": git_commit(), "end_time": now(), "traj_dt_s": traj_dt_s,
-                      **attrs}
+def write_shard_file(path: Path, config: SweepConfig, shard: tuple[int, int], done: np.ndarray,
+                     metrics: dict[str, np.ndarray], reference: dict[str, Any] | None,
+                     trajectories: dict[int, np.ndarray], traj_dt_s: float, attrs: dict[str, Any]) -> Path:
+    """Shard i of N of a grid, for `merge_shards`: flat metric datasets, the `done` mask of the configurations it
+    holds, its kept trajectories and the reference; written atomically."""
+    path = Path(path)
+    tmp = path.with_name(path.name + ".tmp")
+    with h5py.File(tmp, "w") as fh:
+        provenance = {"format": FORMAT + "+shard", "config_digest": config_digest(config),
+                      "config": config.to_dict(), "shard": "%d/%d" % shard, "versions": versions(),
+                      "git_commit": git_commit(), "end_time": now(), "traj_dt_s": traj_dt_s, **attrs}
         for k, v in provenance.items():
-            self.fh.attrs[k] = json.dumps(v) if isinstance(v, (dict, list)) else v
-        self.fh.attrs["format"] = FORMAT + "+shard"
-        self.close()
-        os.replace(self.partial, target)
-        return target
+            fh.attrs[k] = json.dumps(v) if isinstance(v, (dict, list)) else v
+        fh.create_dataset("done", data=done)
+        g = fh.create_group("metrics")
+        for k, v in metrics.items():
+            g.create_dataset(k, data=v)
+        t = fh.create_group("trajectories")
+        for idx, h in trajectories.items():
+            t.create_dataset(str(idx), data=np.asarray(h, np.float32))
+        if reference is not None:
+            _write_reference(fh, reference)
+    os.replace(tmp, path)
+    return path
 
 
 def merge_shards(paths: list[str | Path], out: str | Path, force: bool = False) -> Path:

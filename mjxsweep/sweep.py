@@ -28,7 +28,8 @@ from .metrics import Criteria
 from .plan import SweepPlan, bytes_per_config, make_plan
 from .robots import Robot, get_robot
 from .rollout import RunOutput
-from .storage import PartialWriter, StorageError, check_writable, partial_path
+from .chunkstore import ChunkStore
+from .storage import StorageError, check_writable
 
 REFERENCE_KEY = "verdict_reference_m"  # stored with each reference: the final height (m) the verdicts used
 
@@ -274,16 +275,15 @@ def sweep_to_file(config: SweepConfig, out: str | os.PathLike, *, robot: Robot |
                   device: str | None = None, backend: str = "auto", resume: bool = False, force: bool = False,
                   progress: bool = True, trajectories: np.ndarray | None = None, n_devices: int | None = None,
                   shard: tuple[int, int] | None = None, dedupe: bool = True) -> dict:
-    """Run the grid (or shard i of N of it), streaming each chunk into `<out>.partial`; rename it to `out` when done.
+    """Run the grid (or shard i of N of it), storing each finished chunk in `<out>.partial/` (chunkstore.py); when
+    all are done, assemble `out` and rename it into place.
 
-    With `resume`, chunks already marked done in the partial file are skipped. A shard's file holds only its
-    configurations; `mjxsweep merge` joins the shard files. Returns a summary dict.
+    With `resume`, the chunks already stored are skipped; without it an existing partial is refused unless `force`.
+    A shard's file holds only its configurations; `mjxsweep merge` joins the shard files. Returns a summary dict.
     """
     robot = get_robot(robot if robot is not None else config.robot)
     out = Path(out)
     check_writable(out, force=force or resume)
-    if resume and not partial_path(out).exists():
-        raise StorageError(f"resume: no partial file {out}.partial to resume from")
     lo, hi = shard_range(config.n_configs, shard)
     devs = pick_devices(device, n_devices)
     backend = resolve_backend(backend, devs[0])
@@ -291,10 +291,10 @@ def sweep_to_file(config: SweepConfig, out: str | os.PathLike, *, robot: Robot |
     timings: dict[str, float] = {}
     sweep = make_plan(config, robot, devs, flat_range=(lo, hi), dedupe=dedupe)
     plan = sweep.chunks
-    writer = PartialWriter(out, config, resume=resume, shard=shard, robot=robot)
+    store = ChunkStore(out, config, resume=resume, force=force, backend=backend, robot=robot, shard=shard)
     try:
-        done = writer.done
-        ref = writer.reference
+        done = store.done
+        ref = store.reference
         ref_final = None if ref is None else ref["metrics"][REFERENCE_KEY]
         skip = set()
         if ref is not None or not sweep.n_refs:
@@ -306,18 +306,18 @@ def sweep_to_file(config: SweepConfig, out: str | os.PathLike, *, robot: Robot |
             for chunk in iter_chunks(config, sweep, robot=robot, devices=devs, traj_flat=traj_flat, skip=skip,
                                      timings=timings, ref_final=ref_final, backend=backend):
                 if chunk.references is not None:
-                    writer.write_references(chunk.references, chunk.reference_heights)
-                writer.write_chunk(chunk.start, chunk.stop, chunk.metrics, chunk.trajectories)
+                    store.write_references(chunk.references, chunk.reference_heights)
+                store.write_chunk(chunk.start, chunk.stop, chunk.metrics, chunk.trajectories)
                 bar.update(chunk.stop - chunk.start)
         timings["wall_s"] = time.perf_counter() - started
         attrs = {"device": describe_devices(devs), "backend": backend, "timings": timings,
-                 "chunk_size": plan.chunk_size, "n_chunks": plan.n_chunks, "traj_stride_steps": TRAJ_STRIDE}
-        contents = writer.read_all()  # read once: for the summary and for the finished file
+                 "chunk_size": plan.chunk_size, "n_chunks": plan.n_chunks, "traj_stride_steps": TRAJ_STRIDE,
+                 "damaged_chunks_recomputed": store.damaged}
+        contents = store.read_all()  # read once: for the summary and for the finished file
         metrics = contents[0]
-        path = writer.finalize(attrs, traj_dt_s=config.timestep_s * TRAJ_STRIDE, contents=contents)
-    except BaseException:
-        writer.close()
-        raise
+        path = store.finalize(attrs, traj_dt_s=config.timestep_s * TRAJ_STRIDE, contents=contents)
+    finally:
+        store.close()
     metrics = {k: v[lo:hi] for k, v in metrics.items()}
     return {"path": str(path), "device": describe_devices(devs), "backend": backend, "timings": timings,
             "chunk_size": plan.chunk_size, "n_chunks": plan.n_chunks, "metrics": metrics, "config": config,

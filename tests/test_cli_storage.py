@@ -168,9 +168,8 @@ def test_resume_after_a_kill_gives_an_identical_file(robot, tmp_path):
     run_cli("sweep", *grid, "--out", str(full), "--chunk", "2", "--no-plots")
     assert kill_after_first_chunk("sweep", *grid, "--out", str(out), "--chunk", "2", "--no-plots") == -9
     assert not out.exists()
-    with h5py.File(out.with_name(out.name + ".partial")) as fh:
-        done = fh["done"][...]
-        assert 0 < done.sum() < done.size
+    partial = out.with_name(out.name + ".partial")
+    assert (partial / "meta.json").is_file() and list(partial.glob("chunk-*.npz"))
     resumed = run_cli("sweep", *grid, "--out", str(out), "--chunk", "2", "--resume", "--no-plots")
     assert "configurations" in resumed.stdout
     assert_same_file(full, out)

@@ -1,0 +1,157 @@
+"""Results survive the real world, tested from outside the process: SIGKILL at random instants and right at a
+write, a damaged chunk file, two processes on one output, a forgotten --resume, signals."""
+
+import os
+import random
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pytest
+
+GRID = ["sweep", "--lam", "0,0.5,1", "--delay-ms", "0,40", "--freq-hz", "100,1000", "--duty", "1", "--duration", "1.5",
+        "--chunk", "2", "--no-plots", "--quiet", "--backend", "native"]
+KILL_DURING_WRITE = Path(__file__).resolve().parents[2] / "shared" / "tools" / "kill-during-write"
+N_RANDOM_KILLS = int(os.environ.get("MJXSWEEP_RANDOM_KILLS", "10"))  # 100 in the slow run
+
+
+@pytest.fixture(scope="module", autouse=True)
+def private_cache(tmp_path_factory):
+    os.environ["MJXSWEEP_CACHE_DIR"] = str(tmp_path_factory.mktemp("jax_cache"))
+
+
+def cli(*args, check=True, **kw):
+    proc = subprocess.run([sys.executable, "-m", "mjxsweep", *args], capture_output=True, text=True, timeout=600, **kw)
+    if check and proc.returncode != 0:
+        raise AssertionError(f"exit {proc.returncode}\n{proc.stdout}\n{proc.stderr}")
+    return proc
+
+
+def start(*args):
+    return subprocess.Popen([sys.executable, "-m", "mjxsweep", *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True)
+
+
+def partial(out: Path) -> Path:
+    return out.with_name(out.name + ".partial")
+
+
+def finish(out: Path) -> None:
+    """Bring an interrupted output to its finished file: --resume when a partial exists, else a plain run."""
+    if partial(out).exists():
+        cli(*GRID, "--out", str(out), "--resume")
+    elif not out.exists():
+        cli(*GRID, "--out", str(out))
+
+
+def same_results(a: Path, b: Path) -> None:
+    with h5py.File(a) as fa, h5py.File(b) as fb:
+        assert fa.attrs["config_digest"] == fb.attrs["config_digest"]
+        for name, ds in fa.items():
+            if isinstance(ds, h5py.Dataset):
+                np.testing.assert_array_equal(ds[...], fb[name][...], err_msg=name)
+        for group in ("trajectories", "reference"):
+            for name, ds in fa[group].items():
+                np.testing.assert_array_equal(ds[...], fb[group][name][...], err_msg=f"{group}/{name}")
+
+
+@pytest.fixture(scope="module")
+def reference_file(tmp_path_factory):
+    out = tmp_path_factory.mktemp("ref") / "full.h5"
+    cli(*GRID, "--out", str(out))
+    return out
+
+
+def test_sigkill_at_random_instants_always_resumes_to_the_same_file(reference_file, tmp_path):
+    rng = random.Random(17)
+    outcomes = []
+    for trial in range(N_RANDOM_KILLS):
+        out = tmp_path / f"t{trial}.h5"
+        proc = start(*GRID, "--out", str(out))
+        time.sleep(rng.uniform(2.0, 6.0))  # from the imports to past the end of the run
+        proc.send_signal(signal.SIGKILL)
+        proc.wait()
+        outcomes.append("finished" if out.exists() and not partial(out).exists() else
+                        f"{len(list(partial(out).glob('chunk-*.npz')))} chunks" if partial(out).exists() else "none")
+        finish(out)
+        same_results(reference_file, out)
+        assert not partial(out).exists() and not list(tmp_path.glob(f"t{trial}.h5.tmp*"))
+    assert any("chunks" in o and not o.startswith("0") for o in outcomes), outcomes  # some kills hit mid-run
+
+
+@pytest.mark.skipif(not KILL_DURING_WRITE.is_file(), reason="../shared/tools/kill-during-write is not here")
+@pytest.mark.parametrize("nth", [1, 2, 4])
+def test_sigkill_right_at_a_write_loses_at_most_that_chunk(reference_file, tmp_path, nth):
+    out = tmp_path / "x.h5"
+    proc = subprocess.run([sys.executable, str(KILL_DURING_WRITE), str(partial(out)), str(nth), "--", sys.executable,
+                           "-m", "mjxsweep", *GRID, "--out", str(out)], capture_output=True, text=True, timeout=600)
+    assert proc.returncode in (0, 3), proc.stdout + proc.stderr
+    finish(out)
+    same_results(reference_file, out)
+
+
+def test_a_damaged_chunk_is_found_and_computed_again(reference_file, tmp_path):
+    out = tmp_path / "x.h5"
+    proc = start(*GRID, "--out", str(out))
+    deadline = time.time() + 120
+    while len(list(partial(out).glob("chunk-*.npz"))) < 2 and proc.poll() is None and time.time() < deadline:
+        time.sleep(0.02)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    chunk = sorted(partial(out).glob("chunk-*.npz"))[0]
+    data = bytearray(chunk.read_bytes())
+    data[len(data) // 2] ^= 0xFF  # one flipped byte
+    chunk.write_bytes(bytes(data))
+    cli(*GRID, "--out", str(out), "--resume")
+    same_results(reference_file, out)
+    with h5py.File(out) as fh:
+        assert '"damaged_chunks_recomputed": 1' in fh.attrs["timings"] or fh.attrs["damaged_chunks_recomputed"] == 1
+
+
+def test_a_second_sweep_on_the_same_output_is_refused_at_once(reference_file, tmp_path):
+    out = tmp_path / "x.h5"
+    first = start(*GRID, "--out", str(out))
+    deadline = time.time() + 120
+    while not out.with_name(out.name + ".lock").exists() and time.time() < deadline:
+        time.sleep(0.02)
+    second = cli(*GRID, "--out", str(out), "--force", check=False)
+    assert second.returncode == 2 and f"pid {first.pid}" in second.stderr, second.stderr
+    assert second.stderr.count("\n") == 1
+    assert first.wait(timeout=600) == 0
+    same_results(reference_file, out)
+
+
+def test_a_partial_is_never_dropped_without_resume_or_force(tmp_path):
+    out = tmp_path / "x.h5"
+    proc = start(*GRID, "--out", str(out))
+    while not list(partial(out).glob("chunk-*.npz")) and proc.poll() is None:
+        time.sleep(0.02)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    before = sorted(p.name for p in partial(out).iterdir())
+    again = cli(*GRID, "--out", str(out), check=False)
+    assert again.returncode == 2 and "--resume" in again.stderr and "--force" in again.stderr
+    assert sorted(p.name for p in partial(out).iterdir()) == before
+    other = cli(*GRID[:-2], "--backend", "mjx", "--out", str(out), "--resume", check=False)
+    assert other.returncode == 2 and "backend" in other.stderr  # rows of two backends never mix
+    cli(*GRID, "--out", str(out), "--resume")
+    done = cli(*GRID, "--out", str(out), "--resume")
+    assert "is complete; nothing to do" in done.stdout
+
+
+@pytest.mark.parametrize("sig,code", [(signal.SIGTERM, 143), (signal.SIGHUP, 129), (signal.SIGINT, 130)])
+def test_signals_stop_the_sweep_keep_what_is_done_and_say_how_to_resume(reference_file, tmp_path, sig, code):
+    out = tmp_path / "x.h5"
+    proc = start(*GRID, "--out", str(out))
+    while not list(partial(out).glob("chunk-*.npz")) and proc.poll() is None:
+        time.sleep(0.02)
+    proc.send_signal(sig)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == code, err
+    assert "--resume" in err and "Traceback" not in err
+    cli(*GRID, "--out", str(out), "--resume")
+    same_results(reference_file, out)
