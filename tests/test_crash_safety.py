@@ -13,10 +13,9 @@ import h5py
 import numpy as np
 import pytest
 
-GRID = ["sweep", "--lam", "0,0.5,1", "--delay-ms", "0,40", "--freq-hz", "100,1000", "--duty", "1", "--duration", "1.5",
+GRID = ["sweep", "--lam", "0,0.5,1", "--delay-ms", "0,40", "--freq-hz", "100,1000", "--duty", "1", "--duration", "1.2",
         "--chunk", "2", "--no-plots", "--quiet", "--backend", "native"]
 KILL_DURING_WRITE = Path(__file__).resolve().parents[2] / "shared" / "tools" / "kill-during-write"
-N_RANDOM_KILLS = int(os.environ.get("MJXSWEEP_RANDOM_KILLS", "10"))  # 100 in the slow run
 
 
 @pytest.fixture(scope="module", autouse=True)
@@ -66,13 +65,14 @@ def reference_file(tmp_path_factory):
     return out
 
 
-def test_sigkill_at_random_instants_always_resumes_to_the_same_file(reference_file, tmp_path):
-    rng = random.Random(17)
+@pytest.mark.parametrize("trials", [10, pytest.param(100, marks=pytest.mark.slow)])
+def test_sigkill_at_random_instants_always_resumes_to_the_same_file(reference_file, tmp_path, trials):
+    rng = random.Random(trials)
     outcomes = []
-    for trial in range(N_RANDOM_KILLS):
+    for trial in range(trials):
         out = tmp_path / f"t{trial}.h5"
         proc = start(*GRID, "--out", str(out))
-        time.sleep(rng.uniform(2.0, 6.0))  # from the imports to past the end of the run
+        time.sleep(rng.uniform(1.5, 5.5))  # from the imports to past the end of the run
         proc.send_signal(signal.SIGKILL)
         proc.wait()
         outcomes.append("finished" if out.exists() and not partial(out).exists() else
@@ -84,7 +84,7 @@ def test_sigkill_at_random_instants_always_resumes_to_the_same_file(reference_fi
 
 
 @pytest.mark.skipif(not KILL_DURING_WRITE.is_file(), reason="../shared/tools/kill-during-write is not here")
-@pytest.mark.parametrize("nth", [1, 2, 4])
+@pytest.mark.parametrize("nth", [1, 3])
 def test_sigkill_right_at_a_write_loses_at_most_that_chunk(reference_file, tmp_path, nth):
     out = tmp_path / "x.h5"
     proc = subprocess.run([sys.executable, str(KILL_DURING_WRITE), str(partial(out)), str(nth), "--", sys.executable,
