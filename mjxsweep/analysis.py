@@ -25,6 +25,8 @@ import scipy.linalg
 import scipy.optimize
 import scipy.signal
 
+from .config import ConfigError
+
 G = 9.81  # m/s², standard gravity as used in the paper
 PAPER_MASS_KG = 0.5
 PAPER_K_TOTAL = 1.15  # Nm/rad
@@ -37,13 +39,13 @@ PAPER_LENGTH_M = 0.16
 
 
 def _check(name: str, value, allowed: str, ok) -> float:
-    """Return `value` as a float, or raise ValueError naming `name`, the value and the allowed range."""
+    """Return `value` as a float, or raise ConfigError naming `name`, the value and the allowed range."""
     try:
         v = float(value)
     except (TypeError, ValueError):
-        raise ValueError(f"{name}: expected a number, got {value!r}; allowed: {allowed}") from None
+        raise ConfigError(f"{name}: expected a number, got {value!r}; allowed: {allowed}") from None
     if not (math.isfinite(v) and ok(v)):
-        raise ValueError(f"{name}: {value!r} is out of range; allowed: {allowed}")
+        raise ConfigError(f"{name}: {value!r} is out of range; allowed: {allowed}")
     return v
 
 
@@ -63,14 +65,14 @@ def _check_delay(name: str, delay) -> float:
 
 def _check_order(order) -> int:
     if isinstance(order, bool) or not isinstance(order, (int, np.integer)) or not 1 <= order <= 10:
-        raise ValueError(f"order: {order!r} is out of range; allowed: an integer 1 <= order <= 10")
+        raise ConfigError(f"order: {order!r} is out of range; allowed: an integer 1 <= order <= 10")
     return int(order)
 
 
 def _check_axis(name: str, values, allowed: str, ok) -> np.ndarray:
     arr = np.atleast_1d(np.asarray(values, dtype=float))
     if arr.ndim != 1 or arr.size == 0:
-        raise ValueError(f"{name}: expected a non-empty 1-D axis, got shape {arr.shape}; allowed: {allowed}")
+        raise ConfigError(f"{name}: expected a non-empty 1-D axis, got shape {arr.shape}; allowed: {allowed}")
     for v in arr:
         _check(name, v, allowed, ok)
     return arr
@@ -270,7 +272,7 @@ def _timing(delay_s, freq_hz, duty, dt, min_on_s) -> tuple[int, int, int]:
     duty = _check("duty", duty, "0 < duty <= 1 (a fraction)", lambda v: 0.0 < v <= 1.0)
     min_on_s = _check("min_on_s", min_on_s, "min_on_s >= 0 s, finite", lambda v: v >= 0)
     if 1.0 / freq_hz < dt * (1.0 - 1e-9):
-        raise ValueError(f"freq_hz: {freq_hz!r} Hz has a control period shorter than dt = {dt!r} s; "
+        raise ConfigError(f"freq_hz: {freq_hz!r} Hz has a control period shorter than dt = {dt!r} s; "
                          f"allowed: 0 < freq_hz <= 1/dt = {1.0 / dt:g} Hz")
     period = max(_steps(1.0 / freq_hz, dt), 1)
     delay = _steps(delay_s, dt)
@@ -370,7 +372,7 @@ def stability_map(params: PendulumParams, lam, delay_s, freq_hz, duty, dt=5e-4, 
     eigvals per distinct rounded (period, delay, on-time) over all λ: the paper's 4725-cell grid takes ~0.2 s.
     """
     if not isinstance(params, PendulumParams):
-        raise ValueError(f"params: expected a PendulumParams, got {type(params).__name__}")
+        raise ConfigError(f"params: expected a PendulumParams, got {type(params).__name__}")
     lam = _check_axis("lam", lam, "0 <= lam <= 1", lambda v: 0.0 <= v <= 1.0)
     delay_s = _check_axis("delay_s", delay_s, "delay_s >= 0 s, finite", lambda v: v >= 0)
     freq_hz = _check_axis("freq_hz", freq_hz, "freq_hz > 0 Hz, finite", lambda v: v > 0)

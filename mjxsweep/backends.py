@@ -50,18 +50,24 @@ def prepare(config: SweepConfig, robot: Robot, history_len: int, platform_name: 
     above the floor, and build the release state (knees at the spring's rest angle) and the static spec."""
     mj_model = native_model(robot, config.model or None, config.timestep_s) if native else \
         robot.load(config.model or None, timestep_s=config.timestep_s)
-    layout = robot.layout(mj_model)
+    layout = check_release(config, robot, mj_model)
     q_ref = math.radians(config.knee_rest_deg)
-    lowest = layout.standing_height(q_ref)
-    if min(config.drop_height_m) < lowest:
-        raise ConfigError(f"drop_height_m: {min(config.drop_height_m)!r} is out of range; allowed: {lowest:.3f} .. "
-                          f"10 m (the {robot.name}'s feet must start above the floor)")
     qpos0 = robot.release_qpos(mj_model, layout, config.drop_height_m[0], q_ref)
     spec = RunSpec(robot=robot, layout=layout, n_steps=config.n_steps, history_len=history_len,
                    final_steps=max(1, int(round(config.final_window_s / config.timestep_s))), dt=config.timestep_s,
                    record=record, snapshot_steps=snapshot_steps,
                    fast=FastOptions(unroll_line_search=platform_name != "cpu"))  # CPU: 1.6x slower unrolled
     return Simulator(mj_model=mj_model, qpos0=qpos0, spec=spec)
+
+
+def check_release(config: SweepConfig, robot: Robot, mj_model: mujoco.MjModel | None = None):
+    """The robot's layout, after checking that its feet start above the floor at every drop height (ConfigError)."""
+    layout = robot.layout(mj_model or robot.load(config.model or None, timestep_s=config.timestep_s))
+    lowest = layout.standing_height(math.radians(config.knee_rest_deg))
+    if min(config.drop_height_m) < lowest:
+        raise ConfigError(f"drop_height_m: {min(config.drop_height_m)!r} is out of range; allowed: {lowest:.3f} .. "
+                          f"10 m (the {robot.name}'s feet must start above the floor)")
+    return layout
 
 
 def run_params(config: SweepConfig, grid: FlatGrid) -> RunParams:
@@ -96,9 +102,9 @@ def pick_devices(name: str | None, n_devices: int | None = None) -> list[jax.Dev
     """Devices of one platform: 'cpu', 'gpu' or None (JAX's default: the GPUs when visible); the first n or all."""
     try:
         devs = jax.devices() if name is None else jax.devices(name)
-    except RuntimeError:
-        raise ConfigError(f"device: no {name!r} device is visible to JAX (available: {jax.devices()[0].platform})") \
-            from None
+    except RuntimeError as err:  # e.g. JAX_PLATFORMS=gpu on a machine without one
+        raise ConfigError(f"device: no {name or os.environ.get('JAX_PLATFORMS') or 'default'!r} device is visible to "
+                          f"JAX ({str(err).splitlines()[0][:120]})") from None
     if n_devices is not None:
         if not 1 <= n_devices <= len(devs):
             raise ConfigError(f"n_devices: {n_devices} is out of range; allowed: 1 .. {len(devs)} ({devs[0].platform})")

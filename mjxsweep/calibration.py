@@ -12,7 +12,7 @@ import math
 import numpy as np
 from scipy.optimize import brentq
 
-from .config import SweepConfig, make_config
+from .config import ConfigError, SweepConfig, make_config
 from .oracle import plain_rollout
 from .robots import get_robot, robot_config
 
@@ -38,7 +38,15 @@ def drop_reference(knee_rest_deg: float, config: SweepConfig | None = None) -> d
 def calibrate_rest_angle(target_compression: float = 0.10, config: SweepConfig | None = None,
                          lo_deg: float = 5.0, hi_deg: float = 45.0) -> dict[str, float]:
     """Rest angle (deg, to 0.01°) whose λ = 1 drop reaches `target_compression`; with the resulting heights."""
+    if not (isinstance(target_compression, (int, float)) and 0.0 < target_compression < 1.0):
+        raise ConfigError(f"target: {target_compression!r} is out of range; allowed: 0 < target < 1 (a fraction of the "
+                          "leg length)")
     f = lambda deg: drop_reference(deg, config)["peak_compression"] - target_compression
+    ends = f(lo_deg), f(hi_deg)
+    if ends[0] * ends[1] > 0:
+        raise ConfigError(f"target: no rest angle between {lo_deg:g} and {hi_deg:g} degrees gives a peak compression of "
+                          f"{target_compression:g} (they give {ends[0] + target_compression:.3f} .. "
+                          f"{ends[1] + target_compression:.3f})")
     deg = brentq(f, lo_deg, hi_deg, xtol=0.01)
     return drop_reference(round(deg, 2), config) | {"target_compression": target_compression}
 

@@ -21,12 +21,12 @@ from .calibration import calibrate_rest_angle
 from .chunkstore import partial_dir
 from .cases import format_case_table, load_cases, run_cases
 from .compare import compare_measured
-from .config import PRESETS, ConfigError, load_toml, parse_spec
+from .config import PRESETS, ConfigError, MjxsweepError, load_toml, parse_spec
 from .grid import flat_grid
 from .metrics import STATUS_TABLE
 from .plots import analytic_overlay, plot_file
-from .robots import ROBOTS, ModelError, robot_config
-from .storage import StorageError, check_writable, merge_shards, read_results
+from .robots import ROBOTS, robot_config
+from .storage import check_writable, merge_shards, read_results
 from .sweep import dry_run_report, sweep_to_file, viable_share
 
 AXIS_FLAGS = {"lam": "--lam", "delay_ms": "--delay-ms", "freq_hz": "--freq-hz", "duty": "--duty",
@@ -54,6 +54,8 @@ def _add_sweep_args(p: argparse.ArgumentParser) -> None:
                    "several values add a grid dimension")
     p.add_argument("--duration", type=float, metavar="S", help="simulated time after release in s (leg 2, quadruped 10)")
     p.add_argument("--chunk", type=int, metavar="N", help="configurations per device call (default: automatic)")
+    p.add_argument("--max-configs", type=int, metavar="N", help="refuse a grid of more configurations than this "
+                   "before anything is allocated (default 1e8)")
     p.add_argument("--device", choices=("cpu", "gpu"), help="JAX device (default: the GPU when JAX sees one)")
     p.add_argument("--backend", choices=("auto", "mjx", "native"), default="auto",
                    help="simulator: MJX (JAX; GPU or CPU) or native MuJoCo C (CPU, threads); auto = the fastest measured "
@@ -71,6 +73,8 @@ def _config_from_args(args: argparse.Namespace):
         overrides["duration_s"] = args.duration
     if args.chunk is not None:
         overrides["chunk"] = args.chunk
+    if args.max_configs is not None:
+        overrides["max_configs"] = args.max_configs
     return robot_config(overrides, args.model)
 
 
@@ -147,7 +151,7 @@ def _parse_shard(text: str | None) -> tuple[int, int] | None:
     try:
         i, n = (int(x) for x in text.split("/"))
     except ValueError:
-        raise ValueError(f"shard: {text!r} is not of the form i/N (e.g. 0/4)") from None
+        raise ConfigError(f"shard: {text!r} is not of the form i/N (e.g. 0/4)") from None
     return i, n
 
 
@@ -239,11 +243,20 @@ def _setup_jax(device: str | None) -> None:
         jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
 
 
+class _Help(argparse.ArgumentDefaultsHelpFormatter):
+    """Shows a flag's default only when it has one (no "(default: None)" or "(default: False)")."""
+
+    def _get_help_string(self, action):
+        if action.default in (None, False) or action.default is argparse.SUPPRESS or "%(default)" in (action.help or ""):
+            return action.help
+        return super()._get_help_string(action)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="mjxsweep", description="Drop-landing sweeps of hybrid-compliant legs on MuJoCo MJX.")
     sub = parser.add_subparsers(dest="command", required=True)
     p = sub.add_parser("sweep", help="run the λ × delay × frequency × duty (× drop height × K_total) grid of a robot",
-                       formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+                       formatter_class=_Help)
     _add_sweep_args(p)
     p.add_argument("--out", default=None, help="HDF5 output path (default outputs/ROBOT_sweep.h5)")
     for flag, text in (("--resume", "continue an interrupted sweep from the chunks stored in OUT.partial/"),
@@ -259,7 +272,7 @@ def build_parser() -> argparse.ArgumentParser:
                    "platform (default: all visible)")
     p.set_defaults(func=cmd_sweep)
     p = sub.add_parser("quadruped", help="the paper's seven quadruped drop cases (verdicts vs the paper, figures, "
-                       "snapshots)", formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+                       "snapshots)", formatter_class=_Help)
     p.add_argument("--cases", metavar="FILE", help="case file (TOML; default: the shipped quadruped_cases.toml)")
     p.add_argument("--out", default="outputs/quadruped_cases.h5", help="HDF5 output path; figures go next to it")
     p.add_argument("--no-images", action="store_true", help="skip the offscreen-rendered snapshots")
@@ -280,7 +293,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--target", type=float, default=0.10, help="peak compression as a fraction of leg length")
     p.set_defaults(func=cmd_calibrate)
     p = sub.add_parser("bench", help="throughput of the MJX rollout at several batch sizes and the MuJoCo C baseline",
-                       formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+                       formatter_class=_Help)
     p.add_argument("--batch", default="1024,4725", help="batch sizes (comma list)")
     p.add_argument("--duration", type=float, default=2.0, help="simulated seconds per configuration")
     p.add_argument("--repeats", type=int, default=2, help="timed runs per batch (the best is reported)")
@@ -296,7 +309,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", metavar="PATH", help="also write the results as JSON")
     p.set_defaults(func=cmd_bench)
     p = sub.add_parser("compare", help="sim-to-real: compare a measured hip trajectory (CSV) with its simulation",
-                       formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+                       formatter_class=_Help)
     p.add_argument("measured", help="CSV with '# key = value' header lines and columns time_s,hip_height_m "
                    "(docs/compare.md)")
     p.add_argument("--lam", type=float, help="passive ratio (overrides the CSV header)")
@@ -307,7 +320,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--plot", default="outputs/compare.png", help="figure with both trajectories")
     p.set_defaults(func=cmd_compare)
     p = sub.add_parser("analyze", help="reduced-order pendulum: Padé poles, exact critical delay, sampled-data map",
-                       formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+                       formatter_class=_Help)
     p.add_argument("--out-dir", default="outputs", help="where analysis.h5 and the figures go")
     p.add_argument("--inertia", type=float, help="I in kg m^2 (default: point mass m l^2 with the paper's m = 0.5 kg)")
     p.add_argument("--length", type=float, default=0.16, help="l in m, for the default I and mgl")
@@ -351,7 +364,7 @@ def main(argv: list[str] | None = None) -> int:
             if args.command == "sweep" else "")
     try:
         return args.func(args)
-    except (ConfigError, ModelError, StorageError, ValueError) as err:
+    except MjxsweepError as err:
         print(f"mjxsweep: error: {err}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

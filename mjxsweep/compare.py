@@ -61,6 +61,8 @@ def read_measured(path: str | Path) -> tuple[dict[str, float], np.ndarray, np.nd
                 rows.append((float(cells[0]), float(cells[1])))
             except (ValueError, IndexError):
                 raise ConfigError(f"measured: line {lineno}: expected two numbers, got {text!r}") from None
+            if not all(map(math.isfinite, rows[-1])):
+                raise ConfigError(f"measured: line {lineno}: {text!r} is not a finite time and height")
     if len(rows) < 10:
         raise ConfigError(f"measured: {path} has {len(rows)} samples; at least 10 are needed")
     t, h = np.array(rows).T

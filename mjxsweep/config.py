@@ -16,7 +16,11 @@ from typing import Any
 K_TOTAL_PAPER = 4680.0 * 0.0189**2  # Nm/rad: a 4680 N/m spring on a 0.0189 m pulley
 
 
-class ConfigError(ValueError):
+class MjxsweepError(Exception):
+    """A user error: the CLI prints it as one line and exits 2 (any other exception is a bug and keeps its traceback)."""
+
+
+class ConfigError(MjxsweepError, ValueError):
     """Bad user input; the message names the field, the value and what is allowed."""
 
 
@@ -56,6 +60,7 @@ class SweepConfig:
     knee_limit_margin_deg: float = 2.0  # robots that check it: a knee this close to its range limit at the end = folded
     base_contact_clearance_m: float = 0.0  # robots with a base: its lowest corner at or below this = base contact
     chunk: int = 0  # configurations per device call; 0 = automatic
+    max_configs: int = 10**8  # a larger grid is refused before anything is allocated (raise it on purpose)
     robot: str = "leg"  # a registered robot (mjxsweep.robots.ROBOTS)
     model: str = ""  # MJCF path; "" = the robot's shipped model
 
@@ -159,6 +164,11 @@ def validate(config: SweepConfig) -> SweepConfig:
         raise _range_error("delay_ms", max(config.delay_ms), f"delays shorter than duration_s ({config.duration_s} s)")
     if not (isinstance(config.chunk, int) and 0 <= config.chunk <= 10**8):
         raise _range_error("chunk", config.chunk, "0 (automatic) or 1 .. 1e8 configurations")
+    if not (isinstance(config.max_configs, int) and 1 <= config.max_configs <= 10**12):
+        raise _range_error("max_configs", config.max_configs, "1 .. 1e12 configurations")
+    if config.n_configs > config.max_configs:
+        raise ConfigError(f"grid: {' x '.join(map(str, config.grid_shape))} = {config.n_configs} configurations is more "
+                          f"than max_configs = {config.max_configs}; pass --max-configs {config.n_configs} to allow it")
     if not (isinstance(config.robot, str) and config.robot):
         raise ConfigError(f"robot: {config.robot!r} is not a robot name")
     if config.model and not Path(config.model).is_file():
@@ -243,5 +253,7 @@ def parse_spec(name: str, text: str) -> tuple[float, ...]:
                 raise ConfigError(f"{name}: range {text!r} has {n} values (at most 1e7)")
             return tuple(round(start + i * step, 12) for i in range(n))
         return tuple(float(p) for p in text.split(",") if p.strip())
+    except ConfigError:
+        raise
     except ValueError:
         raise ConfigError(f"{name}: cannot parse {text!r}; use a comma list (0,0.5,1) or start:stop:step") from None

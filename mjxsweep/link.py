@@ -26,7 +26,7 @@ import scipy.linalg
 import scipy.optimize
 
 from .analysis import PendulumParams, stability_map
-from .config import SweepConfig, make_config
+from .config import ConfigError, SweepConfig, make_config
 from .grid import delay_steps, on_steps, period_steps
 from .robots import Layout, get_robot
 
@@ -97,9 +97,9 @@ def static_knee_angle(mj_model: mujoco.MjModel, layout: Layout, stiffness: float
         return stiffness * (q - rest_rad) + gravity_gradient(mj_model, layout, q, data)
 
     if balance(rest_rad) > 0.0:
-        raise ValueError(f"rest_rad: the weight does not flex the knee beyond the rest angle {rest_rad!r} rad")
+        raise ConfigError(f"rest_rad: the weight does not flex the knee beyond the rest angle {rest_rad!r} rad")
     if balance(hi) <= 0.0:
-        raise ValueError(f"stiffness: {stiffness!r} Nm/rad cannot carry the leg's weight before the knee stop at "
+        raise ConfigError(f"stiffness: {stiffness!r} Nm/rad cannot carry the leg's weight before the knee stop at "
                          f"{hi:g} rad; allowed: a stiffer knee")
     return float(scipy.optimize.brentq(balance, rest_rad, hi, xtol=1e-12, rtol=1e-12))
 
@@ -146,7 +146,7 @@ def equilibrium_knee(config: SweepConfig, final_height_m: float | None = None) -
         return static_knee_angle(mj_model, layout, config.scalar("k_total"), math.radians(config.knee_rest_deg))
     ratio = (float(final_height_m) - layout.foot_radius_m) / layout.leg_length_m
     if not (math.isfinite(ratio) and 0.0 < ratio < 1.0):
-        raise ValueError(f"final_height_m: {final_height_m!r} m is out of range; allowed: {layout.foot_radius_m:g} m "
+        raise ConfigError(f"final_height_m: {final_height_m!r} m is out of range; allowed: {layout.foot_radius_m:g} m "
                          f"< final_height_m < {layout.leg_length_m + layout.foot_radius_m:g} m")
     return 2.0 * math.acos(ratio)
 
@@ -374,7 +374,7 @@ def analytic_viable(data: dict[str, Any], criterion: str = "stable") -> np.ndarr
     All three use only the config and the MuJoCo model; nothing is fitted to the simulated verdicts.
     """
     if criterion not in CRITERIA:
-        raise ValueError(f"criterion: {criterion!r} is not known; allowed: {', '.join(CRITERIA)}")
+        raise ConfigError(f"criterion: {criterion!r} is not known; allowed: {', '.join(CRITERIA)}")
     config = _config(data)
     if criterion == "response":
         r = linear_response(data)
@@ -400,7 +400,7 @@ def agreement(data: dict[str, Any], criterion: str = "stable") -> dict[str, Any]
     analytic = np.asarray(analytic_viable(data, criterion), bool)
     viable = np.asarray(data["metrics"]["viable"], bool)
     if viable.shape != analytic.shape:
-        raise ValueError(f"metrics.viable: shape {viable.shape} does not match the axes' {analytic.shape}")
+        raise ConfigError(f"metrics.viable: shape {viable.shape} does not match the axes' {analytic.shape}")
     agree = analytic == viable
     q_eq = equilibrium_knee(config)
     params = leg_pendulum(config)

@@ -26,22 +26,23 @@ from typing import Any
 import h5py
 import numpy as np
 
-from .config import SweepConfig, make_config
+from .config import MjxsweepError, SweepConfig, make_config
 from .grid import AXIS_UNITS, STORED, axis_values
 from .metrics import METRICS, STATUS_TABLE
 from .robots import Robot, get_robot
 
-FORMAT = "mjxsweep.leg_sweep/1"  # the name dates from the leg; every robot's sweep file has this layout
+FORMAT = "mjxsweep.leg_sweep/1"
+REQUIRED = ("viable", "status", "settling_time_s", "final_height_m")  # what every reader of a results file needs  # the name dates from the leg; every robot's sweep file has this layout
 
 
-class StorageError(RuntimeError):
+class StorageError(MjxsweepError, RuntimeError):
     """An output file is foreign, half-written, or belongs to another config."""
 
 
 def config_digest(config: SweepConfig) -> str:
     """Hash of everything that determines the results (the chunk size does not change them)."""
     d = config.to_dict()
-    d.pop("chunk")
+    d.pop("chunk"), d.pop("max_configs")
     return hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()[:16]
 
 
@@ -84,6 +85,8 @@ def check_writable(path: Path, force: bool) -> None:
         raise StorageError(f"out: cannot create directory {parent}: {err.strerror}") from None
     if not os.access(parent, os.W_OK):
         raise StorageError(f"out: directory {parent} is not writable")
+    if path.is_dir():
+        raise StorageError(f"out: {path} is a directory; give a file name such as {path / 'sweep.h5'}")
     if path.exists() and not force:
         kind = describe_file(path)
         raise StorageError(f"out: {path} already exists ({kind}); pass --force to overwrite it")
@@ -189,6 +192,17 @@ def write_gridded(path: Path, fmt: str, axes: dict[str, np.ndarray], axis_units:
     path = Path(path)
     tmp = path.with_name(path.name + ".tmp")
     shape = tuple(len(v) for v in axes.values())
+    try:
+        _write_gridded(tmp, fmt, axes, axis_units, metrics, specs, status_codes, config, attrs, extra, shape)
+        os.replace(tmp, path)
+    except (OSError, BlockingIOError) as err:  # h5py reports a full disk as OSError (errno 28) or a RuntimeError
+        tmp.unlink(missing_ok=True)
+        raise StorageError(f"out: cannot write {path}: {getattr(err, 'strerror', None) or err}; nothing was left "
+                           "behind") from None
+    return path
+
+
+def _write_gridded(tmp, fmt, axes, axis_units, metrics, specs, status_codes, config, attrs, extra, shape) -> None:
     with h5py.File(tmp, "w") as fh:
         fh.attrs["format"] = fmt
         scales = []
@@ -215,8 +229,6 @@ def write_gridded(path: Path, fmt: str, axes: dict[str, np.ndarray], axis_units:
         fh.attrs["end_time"] = now()
         for k, v in attrs.items():
             fh.attrs[k] = json.dumps(v) if isinstance(v, (dict, list)) else v
-    os.replace(tmp, path)
-    return path
 
 
 def write_results(path: Path, config: SweepConfig, metrics: dict[str, np.ndarray], reference: dict[str, Any] | None,
@@ -289,7 +301,13 @@ def read_results(path: str | Path) -> dict[str, Any]:
         raise StorageError(f"file: {path} is {kind}, not a finished mjxsweep sweep{hint}")
     with h5py.File(path, "r") as fh:
         attrs = {k: (v.decode() if isinstance(v, bytes) else v) for k, v in fh.attrs.items()}
-        dims = [STORED.get(a, a) for a in config_from_json(attrs["config"]).dims]
+        try:
+            dims = [STORED.get(a, a) for a in config_from_json(attrs["config"]).dims]
+        except (KeyError, ValueError):
+            raise StorageError(f"file: {path} has no readable config attribute; it is damaged") from None
+        missing = [n for n in [*dims, *REQUIRED] if n not in fh]
+        if missing:
+            raise StorageError(f"file: {path} lacks the dataset {missing[0]!r}; it is damaged or was edited")
         out: dict[str, Any] = {"axes": {n: fh[n][...] for n in dims},
                                "metrics": {n: ds[...] for n, ds in fh.items()
                                            if isinstance(ds, h5py.Dataset) and n not in dims},

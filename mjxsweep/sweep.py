@@ -20,8 +20,8 @@ import jax
 import numpy as np
 from tqdm import tqdm
 
-from .backends import MAX_TRAJ_PER_CHUNK, TRAJ_STRIDE, describe_devices, make_backend, pick_devices, \
-    resolve_backend, run_params
+from .backends import MAX_TRAJ_PER_CHUNK, TRAJ_STRIDE, check_release, describe_devices, make_backend, \
+    pick_devices, resolve_backend, run_params
 from .config import ConfigError, SweepConfig
 from .grid import FlatGrid, points, shard_range
 from .metrics import Criteria
@@ -245,6 +245,7 @@ def dry_run_report(config: SweepConfig, *, device: str | None = None, backend: s
                    n_devices: int | None = None, shard: tuple[int, int] | None = None, dedupe: bool = True) -> str:
     """What a sweep would do on this machine: grid, chunk plan, memory per chunk, estimated run time."""
     robot = get_robot(config.robot)
+    check_release(config, robot)
     devs = pick_devices(device, n_devices)
     backend = resolve_backend(backend, devs[0])
     lo, hi = shard_range(config.n_configs, shard)
@@ -282,6 +283,7 @@ def sweep_to_file(config: SweepConfig, out: str | os.PathLike, *, robot: Robot |
     A shard's file holds only its configurations; `mjxsweep merge` joins the shard files. Returns a summary dict.
     """
     robot = get_robot(robot if robot is not None else config.robot)
+    check_release(config, robot)
     out = Path(out)
     check_writable(out, force=force or resume)
     lo, hi = shard_range(config.n_configs, shard)

@@ -17,8 +17,10 @@ import jax
 import mujoco
 import numpy as np
 
+from ..config import MjxsweepError
 
-class ModelError(ValueError):
+
+class ModelError(MjxsweepError, ValueError):
     """A model file is missing, malformed, or lacks a joint or geom the robot needs."""
 
 
