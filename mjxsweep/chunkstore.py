@@ -98,7 +98,7 @@ def _atomic_write(folder: Path, name: str, data: bytes) -> Path:
         with contextlib.suppress(OSError):
             tmp.unlink()
         if err.errno == errno.ENOSPC:
-            raise StorageError(f"out: no space left on the device while writing {folder / name}; the finished chunks "
+            raise StorageError(f"out: No space left on device while writing {folder / name}; the finished chunks "
                                "are kept: free some space and rerun with --resume") from None
         raise StorageError(f"out: cannot write {folder / name}: {err.strerror}") from None
     return folder / name

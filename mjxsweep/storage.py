@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import datetime
 import hashlib
+import io
 import json
 import os
 import platform
@@ -108,9 +109,7 @@ def write_shard_file(path: Path, config: SweepConfig, shard: tuple[int, int], do
                      trajectories: dict[int, np.ndarray], traj_dt_s: float, attrs: dict[str, Any]) -> Path:
     """Shard i of N of a grid, for `merge_shards`: flat metric datasets, the `done` mask of the configurations it
     holds, its kept trajectories and the reference; written atomically."""
-    path = Path(path)
-    tmp = path.with_name(path.name + ".tmp")
-    with h5py.File(tmp, "w") as fh:
+    def fill(fh):
         provenance = {"format": FORMAT + "+shard", "config_digest": config_digest(config),
                       "config": config.to_dict(), "shard": "%d/%d" % shard, "versions": versions(),
                       "git_commit": git_commit(), "end_time": now(), "traj_dt_s": traj_dt_s, **attrs}
@@ -125,8 +124,8 @@ def write_shard_file(path: Path, config: SweepConfig, shard: tuple[int, int], do
             t.create_dataset(str(idx), data=np.asarray(h, np.float32))
         if reference is not None:
             _write_reference(fh, reference)
-    os.replace(tmp, path)
-    return path
+
+    return write_atomic(Path(path), fill)
 
 
 def merge_shards(paths: list[str | Path], out: str | Path, force: bool = False) -> Path:
@@ -183,52 +182,65 @@ def merge_shards(paths: list[str | Path], out: str | Path, force: bool = False) 
 def write_gridded(path: Path, fmt: str, axes: dict[str, np.ndarray], axis_units: dict[str, str],
                   metrics: dict[str, np.ndarray], specs: dict[str, tuple[str, str]], status_codes: dict[int, str],
                   config: dict[str, Any], attrs: dict[str, Any], extra=None) -> Path:
-    """The one HDF5 layout of mjxsweep, written atomically (a `.tmp` sibling, then os.replace).
+    """The one HDF5 layout of mjxsweep, written atomically (see `write_atomic`).
 
     `axes` (in dimension order) become dimension scales with `units`; each metric in `specs` (name -> (units,
     description)) becomes a dataset of the axes' shape attached to them; `extra(fh)` may add groups; provenance
     (config JSON, versions, git commit, end time) and `attrs` go on the root.
     """
-    path = Path(path)
-    tmp = path.with_name(path.name + ".tmp")
     shape = tuple(len(v) for v in axes.values())
+    return write_atomic(Path(path), lambda fh: _write_gridded(fh, fmt, axes, axis_units, metrics, specs, status_codes,
+                                                             config, attrs, extra, shape))
+
+
+def write_atomic(path: Path, fill) -> Path:
+    """An HDF5 file built by `fill(fh)` in memory, then written to a `.tmp` sibling, flushed and renamed into place.
+
+    HDF5 itself never touches the disk (a full disk inside HDF5's writer crashed the process), so a full disk or any
+    other write error is one StorageError and leaves no `.tmp` behind."""
+    buf = io.BytesIO()
+    with h5py.File(buf, "w") as fh:
+        fill(fh)
+    tmp = path.with_name(path.name + ".tmp")
     try:
-        _write_gridded(tmp, fmt, axes, axis_units, metrics, specs, status_codes, config, attrs, extra, shape)
+        with open(tmp, "wb") as out:
+            out.write(buf.getbuffer())
+            out.flush()
+            os.fsync(out.fileno())
         os.replace(tmp, path)
-    except (OSError, BlockingIOError) as err:  # h5py reports a full disk as OSError (errno 28) or a RuntimeError
+    except OSError as err:
         tmp.unlink(missing_ok=True)
-        raise StorageError(f"out: cannot write {path}: {getattr(err, 'strerror', None) or err}; nothing was left "
-                           "behind") from None
+        hint = "; free some space and rerun with --resume (the computed chunks are kept)" if err.errno == 28 else ""
+        raise StorageError(f"out: cannot write {path}: {err.strerror}{hint}") from None
     return path
 
 
-def _write_gridded(tmp, fmt, axes, axis_units, metrics, specs, status_codes, config, attrs, extra, shape) -> None:
-    with h5py.File(tmp, "w") as fh:
-        fh.attrs["format"] = fmt
-        scales = []
-        for name, values in axes.items():
-            ds = fh.create_dataset(name, data=values)
-            ds.attrs["units"] = axis_units[name]
-            ds.make_scale(name)
-            scales.append(ds)
-        for name, (units, desc) in specs.items():
-            if name not in metrics:
-                continue
-            ds = fh.create_dataset(name, data=np.asarray(metrics[name]).reshape(shape), compression="gzip", shuffle=True)
-            ds.attrs["units"] = units
-            ds.attrs["description"] = desc
-            if name == "status":
-                ds.attrs["codes"] = json.dumps(status_codes)
-            for i, sc in enumerate(scales):
-                ds.dims[i].attach_scale(sc)
-        if extra is not None:
-            extra(fh)
-        fh.attrs["config"] = json.dumps(config)
-        fh.attrs["versions"] = json.dumps(versions())
-        fh.attrs["git_commit"] = git_commit()
-        fh.attrs["end_time"] = now()
-        for k, v in attrs.items():
-            fh.attrs[k] = json.dumps(v) if isinstance(v, (dict, list)) else v
+def _write_gridded(fh, fmt, axes, axis_units, metrics, specs, status_codes, config, attrs, extra, shape) -> None:
+    fh.attrs["format"] = fmt
+    scales = []
+    for name, values in axes.items():
+        ds = fh.create_dataset(name, data=values)
+        ds.attrs["units"] = axis_units[name]
+        ds.make_scale(name)
+        scales.append(ds)
+    for name, (units, desc) in specs.items():
+        if name not in metrics:
+            continue
+        ds = fh.create_dataset(name, data=np.asarray(metrics[name]).reshape(shape), compression="gzip", shuffle=True)
+        ds.attrs["units"] = units
+        ds.attrs["description"] = desc
+        if name == "status":
+            ds.attrs["codes"] = json.dumps(status_codes)
+        for i, sc in enumerate(scales):
+            ds.dims[i].attach_scale(sc)
+    if extra is not None:
+        extra(fh)
+    fh.attrs["config"] = json.dumps(config)
+    fh.attrs["versions"] = json.dumps(versions())
+    fh.attrs["git_commit"] = git_commit()
+    fh.attrs["end_time"] = now()
+    for k, v in attrs.items():
+        fh.attrs[k] = json.dumps(v) if isinstance(v, (dict, list)) else v
 
 
 def write_results(path: Path, config: SweepConfig, metrics: dict[str, np.ndarray], reference: dict[str, Any] | None,

@@ -155,3 +155,29 @@ def test_signals_stop_the_sweep_keep_what_is_done_and_say_how_to_resume(referenc
     assert "--resume" in err and "Traceback" not in err
     cli(*GRID, "--out", str(out), "--resume")
     same_results(reference_file, out)
+
+
+@pytest.fixture
+def small_disk(tmp_path):
+    """A real 3 MiB tmpfs (root only; skipped where it cannot be mounted), unmounted afterwards."""
+    mnt = tmp_path / "small"
+    mnt.mkdir()
+    if subprocess.run(["mount", "-t", "tmpfs", "-o", "size=3m", "tmpfs", str(mnt)], capture_output=True).returncode:
+        pytest.skip("cannot mount a tmpfs here")
+    yield mnt
+    subprocess.run(["umount", "-l", str(mnt)], capture_output=True)
+
+
+@pytest.mark.parametrize("room_kb", [12, 60])  # full during the chunks, full at the final file
+def test_a_full_disk_is_one_line_and_a_resume_finishes(reference_file, small_disk, room_kb):
+    free = os.statvfs(small_disk).f_bavail * os.statvfs(small_disk).f_frsize
+    filler = small_disk / "filler"
+    filler.write_bytes(b"\0" * (free - room_kb * 1024))
+    out = small_disk / "x.h5"
+    full = cli(*GRID, "--out", str(out), check=False)
+    assert full.returncode == 2 and full.stderr.count("\n") == 1, full.stderr
+    assert "No space left on device" in full.stderr and "Traceback" not in full.stderr
+    assert not out.exists() and not [p for p in small_disk.rglob("*tmp*")]
+    filler.unlink()
+    finish(out)
+    same_results(reference_file, out)
