@@ -62,11 +62,18 @@ def prepare(config: SweepConfig, robot: Robot, history_len: int, platform_name: 
 
 def check_release(config: SweepConfig, robot: Robot, mj_model: mujoco.MjModel | None = None):
     """The robot's layout, after checking that its feet start above the floor at every drop height (ConfigError)."""
-    layout = robot.layout(mj_model or robot.load(config.model or None, timestep_s=config.timestep_s))
-    lowest = layout.standing_height(math.radians(config.knee_rest_deg))
+    mj_model = mj_model or robot.load(config.model or None, timestep_s=config.timestep_s)
+    layout = robot.layout(mj_model)
+    q_ref = math.radians(config.knee_rest_deg)
+    lowest = layout.standing_height(q_ref)
     if min(config.drop_height_m) < lowest:
         raise ConfigError(f"drop_height_m: {min(config.drop_height_m)!r} is out of range; allowed: {lowest:.3f} .. "
                           f"10 m (the {robot.name}'s feet must start above the floor)")
+    stiffest = layout.max_stiffness(mj_model, q_ref)
+    if max(config.k_total) > stiffest:
+        raise ConfigError(f"k_total: {max(config.k_total)!r} is out of range; allowed: 0 < k_total <= {stiffest:.0f} "
+                          f"Nm/rad for the {robot.name} at timestep_s = {config.timestep_s:g} s (a stiffer explicit knee "
+                          "spring is numerically unstable in free flight; the limit grows as 1/timestep_s²)")
     return layout
 
 

@@ -132,3 +132,27 @@ def test_gpu_chunk_is_capped_by_the_fastest_size_and_by_free_memory():
     small = auto_chunk_limit(gpu(2**30, used=2**28), 2000, leg)  # 768 MiB free: half of it over the bytes per config
     assert small == int(0.5 * (2**30 - 2**28) // bytes_per_config(2000, leg)) < leg.gpu_chunk
     assert auto_chunk_limit(SimpleNamespace(platform="gpu", memory_stats=lambda: None), 2000, leg) == 16_384
+
+
+def test_backends_agree_at_the_extremes_of_the_validated_ranges():
+    """The stiffest knee the step integrates stably, delays of 0 and 70 ms, 1 Hz and 1 kHz, λ 0 and 1, drops from
+    just above the floor and from 2 m, an unbounded motor: the two backends give the same statuses, and a passive
+    (λ = 1) leg never diverges numerically. (With an unbounded motor, a stiff knee delayed by 70 ms is a truly
+    unstable loop: it may diverge, on both backends alike.) A stiffer knee is refused before anything runs."""
+    import math
+
+    from mjxsweep.robots import get_robot
+
+    leg = get_robot("leg")
+    m = leg.load()
+    stiffest = leg.layout(m).max_stiffness(m, math.radians(20.46))
+    cfg = make_config({"lam": [0.0, 1.0], "delay_ms": [0.0, 70.0], "freq_hz": [1.0, 1000.0], "duty": [1.0],
+                       "k_total": [stiffest * 0.999, 1.6717], "drop_height_m": [0.34, 2.0], "duration_s": 0.6,
+                       "final_window_s": 0.1, "torque_limit_nm": 1e4})
+    mjx = run_sweep(cfg, backend="mjx", progress=False)
+    native = run_sweep(cfg, backend="native", progress=False)
+    np.testing.assert_array_equal(mjx.metrics["status"], native.metrics["status"])
+    passive = np.asarray(cfg.lam)[np.unravel_index(np.arange(cfg.n_configs), cfg.grid_shape)[2]] == 1.0
+    assert not (mjx.metrics["status"][passive] == 3).any()
+    with pytest.raises(ConfigError, match=r"k_total: .* is out of range; allowed: 0 < k_total <= 833 Nm/rad"):
+        run_sweep(make_config({**cfg.to_dict(), "k_total": [stiffest * 1.01]}), backend="native", progress=False)

@@ -56,6 +56,7 @@ class Layout:
     knee_qpos: tuple[int, ...]  # (K,)
     knee_dof: tuple[int, ...]  # (K,)
     hip_qpos: tuple[int, ...]  # (K,)
+    hip_dof: tuple[int, ...]  # (K,)
     knee_range_rad: tuple[float, float]
     segment_length_m: float
     foot_radius_m: float
@@ -69,6 +70,30 @@ class Layout:
     def leg_length_m(self) -> float:
         """Hip-to-foot-centre distance of the straight leg (m)."""
         return 2.0 * self.segment_length_m
+
+    def max_stiffness(self, mj_model: mujoco.MjModel, knee_rad: float) -> float:
+        """The largest K_total (Nm/rad) whose knee spring the physics step integrates stably in free flight.
+
+        The spring and the motor are explicit forces (`qfrc_applied`): semi-implicit Euler is stable only while
+        ω·dt < 2, with ω² = K / I and I the knee's effective inertia, here the smallest over the knees of the robot
+        with its hips following hip = −knee/2 (1 / (Tᵀ M T)⁻¹_kk in the independent coordinates). Returned with a
+        margin of two, ω·dt ≤ √2: the soft hip equality made the leg's airborne knee unstable from about
+        1300 Nm/rad at 1 ms where ω·dt = 2 gives 1665 (docs/physics.md)."""
+        data = mujoco.MjData(mj_model)
+        data.qpos[list(self.knee_qpos)] = knee_rad
+        data.qpos[list(self.hip_qpos)] = -0.5 * knee_rad
+        mujoco.mj_forward(mj_model, data)
+        nv = mj_model.nv
+        full = np.zeros((nv, nv))
+        mujoco.mj_fullM(mj_model, data, full)
+        keep = [i for i in range(nv) if i not in self.hip_dof]
+        coupling = np.zeros((nv, len(keep)))
+        coupling[keep, range(len(keep))] = 1.0
+        for hip, knee in zip(self.hip_dof, self.knee_dof):
+            coupling[hip, keep.index(knee)] = -0.5
+        inverse = np.linalg.inv(coupling.T @ full @ coupling)
+        compliance = max(inverse[keep.index(k), keep.index(k)] for k in self.knee_dof)
+        return 2.0 / (compliance * mj_model.opt.timestep ** 2)
 
     def standing_height(self, knee_rad: float) -> float:
         """Height signal (m) at which a foot under its hip, knee at `knee_rad`, just touches the floor."""
@@ -163,6 +188,7 @@ def knee_chain(mj_model: mujoco.MjModel, hips: list[int], knees: list[int], feet
     return dict(knee_qpos=tuple(int(mj_model.jnt_qposadr[j]) for j in knees),
                 knee_dof=tuple(int(mj_model.jnt_dofadr[j]) for j in knees),
                 hip_qpos=tuple(int(mj_model.jnt_qposadr[j]) for j in hips),
+                hip_dof=tuple(int(mj_model.jnt_dofadr[j]) for j in hips),
                 knee_range_rad=ranges.pop(), segment_length_m=thigh[0],
                 foot_radius_m=float(mj_model.geom_size[feet[0], 0]),
                 contact_geoms=tuple(mujoco.mj_id2name(mj_model, mujoco.mjtObj.mjOBJ_GEOM, int(g))
