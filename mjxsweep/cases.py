@@ -182,7 +182,7 @@ def _tri(v: bool | None) -> int:
 
 def run_cases(case_file: CaseFile | str | os.PathLike | None = None,
               out_path: str | os.PathLike = "outputs/quadruped_cases.h5", images: bool = True, *,
-              device: str | None = None) -> dict[str, Any]:
+              device: str | None = None, force: bool = True) -> dict[str, Any]:
     """Simulate a case file's cases as one batch; write HDF5, figures and snapshots.
 
     Writes `out_path` (atomically), `quadruped_case{N}.png` (base height, pitch, roll over the run) and, when
@@ -192,7 +192,7 @@ def run_cases(case_file: CaseFile | str | os.PathLike | None = None,
     """
     case_file = case_file if isinstance(case_file, CaseFile) else load_cases(case_file)
     out = Path(out_path)
-    check_writable(out, force=True)
+    check_writable(out, force=force)  # the CLI passes --force; in a notebook a rerun overwrites
     pick_devices(device)
     started, t0 = now(), time.perf_counter()
     res = simulate_cases(case_file, device=device)

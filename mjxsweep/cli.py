@@ -135,10 +135,10 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 
 
 def cmd_quadruped(args: argparse.Namespace) -> int:
-    check_writable(Path(args.out), force=True)
+    check_writable(Path(args.out), force=args.force)
     case_file = load_cases(args.cases)  # validated before anything compiles
     _setup_jax(args.device)
-    result = run_cases(case_file, args.out, images=not args.no_images, device=args.device)
+    result = run_cases(case_file, args.out, images=not args.no_images, device=args.device, force=args.force)
     print(format_case_table(result))
     if result.get("images_note"):
         print(result["images_note"])
@@ -193,6 +193,7 @@ def cmd_analyze(args: argparse.Namespace) -> int:
         return 0
     axes = {k: (None if getattr(args, k) is None else parse_spec(k, getattr(args, k)))
             for k in ("lam", "delay_ms", "freq_hz", "duty")}
+    check_writable(Path(args.out_dir) / "analysis.h5", force=args.force)
     rep = run_analysis(args.out_dir, params, lam=axes["lam"],
                        delay_s=None if axes["delay_ms"] is None else tuple(d * 1e-3 for d in axes["delay_ms"]),
                        freq_hz=axes["freq_hz"], duty=axes["duty"], dt=args.dt)
@@ -202,6 +203,8 @@ def cmd_analyze(args: argparse.Namespace) -> int:
 
 
 def cmd_bench(args: argparse.Namespace) -> int:
+    if args.json:
+        check_writable(Path(args.json), force=args.force)
     _setup_jax(args.device)
 
     batches = [int(b) for b in parse_spec("batch", args.batch)]
@@ -276,6 +279,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--cases", metavar="FILE", help="case file (TOML; default: the shipped quadruped_cases.toml)")
     p.add_argument("--out", default="outputs/quadruped_cases.h5", help="HDF5 output path; figures go next to it")
     p.add_argument("--no-images", action="store_true", help="skip the offscreen-rendered snapshots")
+    p.add_argument("--force", action="store_true", help="overwrite an existing output file")
     p.add_argument("--device", choices=("cpu", "gpu"), help="JAX device (default: the GPU when JAX sees one)")
     p.set_defaults(func=cmd_quadruped)
     p = sub.add_parser("merge", help="join the shard files of one grid (from `sweep --shard i/N`) into one file")
@@ -307,6 +311,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--device", choices=("cpu", "gpu"), help="JAX device (default: the GPU when JAX sees one)")
     p.add_argument("--model", choices=tuple(ROBOTS), default="leg", help="the robot")
     p.add_argument("--json", metavar="PATH", help="also write the results as JSON")
+    p.add_argument("--force", action="store_true", help="overwrite an existing --json file")
     p.set_defaults(func=cmd_bench)
     p = sub.add_parser("compare", help="sim-to-real: compare a measured hip trajectory (CSV) with its simulation",
                        formatter_class=_Help)
@@ -322,6 +327,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("analyze", help="reduced-order pendulum: Padé poles, exact critical delay, sampled-data map",
                        formatter_class=_Help)
     p.add_argument("--out-dir", default="outputs", help="where analysis.h5 and the figures go")
+    p.add_argument("--force", action="store_true", help="overwrite an existing analysis.h5")
     p.add_argument("--inertia", type=float, help="I in kg m^2 (default: point mass m l^2 with the paper's m = 0.5 kg)")
     p.add_argument("--length", type=float, default=0.16, help="l in m, for the default I and mgl")
     p.add_argument("--damping", type=float, default=0.14, help="B in Nms/rad")

@@ -23,6 +23,9 @@ CASES = [  # (subcommand and flags, a fragment the one line must contain)
     (["sweep", "--config", "{tmp}/missing.toml"], "does not exist"),
     (["sweep", "--out", "{tmp}/good.h5", *TINY], "already exists"),
     (["quadruped", "--cases", "{tmp}/missing.toml"], "does not exist"),
+    (["quadruped", "--out", "{tmp}/good.h5"], "already exists"),
+    (["analyze", "--out-dir", "{tmp}"], "already exists"),
+    (["bench", "--json", "{tmp}/good.h5"], "already exists"),
     (["plot", "{tmp}/missing.h5"], "does not exist"),
     (["plot", "{tmp}/good.h5.txt"], "not an HDF5 file"),
     (["merge", "{tmp}/good.h5", "--out", "{tmp}/m.h5"], "not an mjxsweep shard file"),
@@ -41,6 +44,7 @@ def workdir(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("hostile")
     assert main(["sweep", "--out", str(tmp / "good.h5"), *TINY, "--no-plots", "--quiet"]) == 0
     (tmp / "good.h5.txt").write_text("not a results file")
+    (tmp / "analysis.h5").write_text("an earlier analysis")
     rows = "\n".join(f"{0.001 * i},{0.4 - 0.0001 * i}" for i in range(20))
     (tmp / "nan.csv").write_text("# lam = 1\n# freq_hz = 1000\n# delay_ms = 0\n# duty = 1\ntime_s,hip_height_m\n"
                                  + rows + "\n0.05,nan\n")
