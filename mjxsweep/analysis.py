@@ -360,6 +360,10 @@ def spectral_radius(inertia, damping, k_passive, k_active, mgl, delay_s, freq_hz
     return float(_radius(_monodromy(phi_pow, csum, np.array([k_active]), period, delay, on))[0])
 
 
+MAX_CELLS = 10**7  # cells of a stability map
+MAX_BYTES = 2**30  # memory of its per-step matrix powers
+
+
 def stability_map(params: PendulumParams, lam, delay_s, freq_hz, duty, dt=5e-4, min_on_s=1e-3) -> dict[str, np.ndarray]:
     """Sampled-data stability over a grid, axis order (lam, delay_s, freq_hz, duty) as in the simulation's HDF5 file.
 
@@ -377,6 +381,15 @@ def stability_map(params: PendulumParams, lam, delay_s, freq_hz, duty, dt=5e-4, 
     delay_s = _check_axis("delay_s", delay_s, "delay_s >= 0 s, finite", lambda v: v >= 0)
     freq_hz = _check_axis("freq_hz", freq_hz, "freq_hz > 0 Hz, finite", lambda v: v > 0)
     duty = _check_axis("duty", duty, "0 < duty <= 1 (a fraction)", lambda v: 0.0 < v <= 1.0)
+    cells = lam.size * delay_s.size * freq_hz.size * duty.size
+    if cells > MAX_CELLS:
+        raise ConfigError(f"grid: {cells} cells is more than {MAX_CELLS:.0e}; use coarser axes")
+    dt = _check("dt", dt, "dt > 0 s, finite", lambda v: v > 0)
+    longest = max(1.0 / freq_hz.min(), delay_s.max()) / dt
+    if lam.size * longest * 48 > MAX_BYTES:  # the step powers: (λ, steps of the longest period, 2, 3) float64
+        raise ConfigError(f"dt: {dt!r} s is out of range for this grid; allowed: dt >= "
+                          f"{lam.size * max(1.0 / freq_hz.min(), delay_s.max()) * 48 / MAX_BYTES:.2g} s (the longest "
+                          f"period or delay would take {longest:.3g} steps)")
     k_passive = lam * params.k_total
     k_active = (1.0 - lam) * params.k_total
     timing = {(i, j, c): _timing(d, f, u, dt, min_on_s)

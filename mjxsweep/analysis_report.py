@@ -237,13 +237,13 @@ def run_analysis(out_dir, params: an.PendulumParams | None = None, lam=None, del
     """
     t0 = time.perf_counter()
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
     params = params if params is not None else an.PendulumParams.paper()
     result = an.stability_map(params,
                               PAPER_LAM if lam is None else lam,
                               PAPER_DELAY_S if delay_s is None else delay_s,
                               PAPER_FREQ_HZ if freq_hz is None else freq_hz,
                               PAPER_DUTY if duty is None else duty, dt=dt, min_on_s=min_on_s)
+    out.mkdir(parents=True, exist_ok=True)  # after the inputs are checked: a refused run leaves nothing
     paths = {
         "h5": out / "analysis.h5",
         "poles_png": out / "analysis_poles.png",

@@ -122,6 +122,12 @@ def run_bench(batches: list[int], duration_s: float = 2.0, device: str | None = 
     """All rows in one run: the serial baselines, then the engine (MuJoCo C batches, then MJX batches)."""
     if chunk < 0:
         raise ConfigError(f"chunk: {chunk!r} is out of range; allowed: 0 (automatic) or a number of rows >= 1")
+    for name, values, lo, hi in (("batch", batches, 1, 10**8), ("native_batch", native_batches, 1, 10**7),
+                                 ("repeats", [repeats], 1, 100), ("native", [native_configs], 0, 10**4),
+                                 ("pybullet", [pybullet_configs], 0, 10**4)):
+        for v in values:
+            if not (isinstance(v, int) and lo <= v <= hi):
+                raise ConfigError(f"{name}: {v!r} is out of range; allowed: {lo} .. {hi:.0e}")
     config = robot_config({"duration_s": duration_s, "final_window_s": min(0.2, duration_s / 2)}, robot)
     devs = pick_devices(device)
     rob = get_robot(robot)

@@ -78,14 +78,13 @@ def check_writable(path: Path, force: bool) -> None:
     """Fail early (before any compile) when `path` cannot be written or would clobber a file we did not make."""
     path = Path(path)
     parent = path.parent if str(path.parent) else Path(".")
-    if parent.exists() and not parent.is_dir():
-        raise StorageError(f"out: {parent} is not a directory")
-    try:
-        parent.mkdir(parents=True, exist_ok=True)
-    except OSError as err:
-        raise StorageError(f"out: cannot create directory {parent}: {err.strerror}") from None
-    if not os.access(parent, os.W_OK):
-        raise StorageError(f"out: directory {parent} is not writable")
+    existing = parent
+    while not existing.exists() and existing != existing.parent:  # the folders are made when the file is written
+        existing = existing.parent
+    if not existing.is_dir():
+        raise StorageError(f"out: {existing} is not a directory")
+    if not os.access(existing, os.W_OK):
+        raise StorageError(f"out: directory {existing} is not writable")
     if path.is_dir():
         raise StorageError(f"out: {path} is a directory; give a file name such as {path / 'sweep.h5'}")
     if path.exists() and not force:
@@ -203,6 +202,7 @@ def write_atomic(path: Path, fill) -> Path:
         fill(fh)
     tmp = path.with_name(path.name + ".tmp")
     try:
+        path.parent.mkdir(parents=True, exist_ok=True)
         with open(tmp, "wb") as out:
             out.write(buf.getbuffer())
             out.flush()

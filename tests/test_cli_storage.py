@@ -180,7 +180,7 @@ def test_resume_refuses_other_config(tmp_path, capsys):
     kill_after_first_chunk("sweep", *TINY, "--out", str(out), "--chunk", "2", "--no-plots")
     other = [*TINY[:-1], "0.9"]  # another duration: another grid's results
     assert main(["sweep", *other, "--out", str(out), "--resume"]) == 2
-    assert "belongs to another config" in capsys.readouterr().err
+    assert "was made with another config" in capsys.readouterr().err
 
 
 def test_rounded_frequency_warns_with_the_value_it_became():
