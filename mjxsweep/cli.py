@@ -26,6 +26,7 @@ from .grid import flat_grid
 from .metrics import STATUS_TABLE
 from .plots import analytic_overlay, plot_file
 from .robots import ROBOTS, robot_config
+from .signals import Stopped, install_stop_handlers
 from .storage import check_writable, merge_shards, read_results
 from .sweep import dry_run_report, sweep_to_file, viable_share
 
@@ -126,7 +127,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         return 0
     result = sweep_to_file(config, args.out, device=args.device, backend=args.backend, resume=args.resume,
                            force=args.force, progress=not args.quiet, n_devices=args.n_devices, shard=shard,
-                           dedupe=not args.no_dedupe)
+                           dedupe=not args.no_dedupe, stop_requested=args.stop_requested)
     print(_summary(result))
     if not args.no_plots and shard is None:
         for p in plot_file(result["path"]):
@@ -349,23 +350,14 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-class Stopped(BaseException):
-    """SIGTERM or SIGHUP, raised in the main thread like SIGINT's KeyboardInterrupt."""
-
-    def __init__(self, signum: int):
-        super().__init__(signal.Signals(signum).name)
-        self.signum = signum
-
-
-def _stop(signum, _frame):
-    raise Stopped(signum)
-
-
-def main(argv: list[str] | None = None) -> int:
+def main(argv: list[str] | None = None, handlers: tuple[dict, list[int]] | None = None) -> int:
+    """The CLI. `handlers`: the signal handlers mjxsweep._entry installed before JAX was imported (else they are
+    installed here, for in-process callers)."""
+    previous, received = handlers or install_stop_handlers()
     args = build_parser().parse_args(argv)
     warnings.simplefilter("default")
     warnings.formatwarning = lambda msg, cat, *a, **k: f"warning: {msg}\n"
-    previous = {s: signal.signal(s, _stop) for s in (signal.SIGTERM, signal.SIGHUP)}
+    args.stop_requested = lambda: Stopped(received[0]) if received else None
     kept = ("; the finished chunks are kept in OUT.partial/: rerun the same command with --resume"
             if args.command == "sweep" else "")
     try:
@@ -373,8 +365,8 @@ def main(argv: list[str] | None = None) -> int:
     except MjxsweepError as err:
         print(f"mjxsweep: error: {err}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
-        print(f"mjxsweep: interrupted (SIGINT){kept}", file=sys.stderr)
+    except KeyboardInterrupt:  # a SIGINT that reached Python's own handler first
+        print(f"mjxsweep: stopped by SIGINT{kept}", file=sys.stderr)
         return 130
     except Stopped as stop:
         print(f"mjxsweep: stopped by {stop}{kept}", file=sys.stderr)

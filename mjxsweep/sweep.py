@@ -14,7 +14,7 @@ import dataclasses
 import os
 import time
 from pathlib import Path
-from typing import Iterator
+from typing import Callable, Iterator
 
 import jax
 import numpy as np
@@ -275,9 +275,12 @@ def dry_run_report(config: SweepConfig, *, device: str | None = None, backend: s
 def sweep_to_file(config: SweepConfig, out: str | os.PathLike, *, robot: Robot | str | None = None,
                   device: str | None = None, backend: str = "auto", resume: bool = False, force: bool = False,
                   progress: bool = True, trajectories: np.ndarray | None = None, n_devices: int | None = None,
-                  shard: tuple[int, int] | None = None, dedupe: bool = True) -> dict:
+                  shard: tuple[int, int] | None = None, dedupe: bool = True,
+                  stop_requested: Callable[[], BaseException | None] = lambda: None) -> dict:
     """Run the grid (or shard i of N of it), storing each finished chunk in `<out>.partial/` (chunkstore.py); when
-    all are done, assemble `out` and rename it into place.
+    all are done, assemble `out` and rename it into place. `stop_requested()` is asked after every stored chunk and
+    before the final file: an exception it returns is raised there (the CLI's signals, in case a library callback
+    swallowed the one its handler raised).
 
     With `resume`, the chunks already stored are skipped; without it an existing partial is refused unless `force`.
     A shard's file holds only its configurations; `mjxsweep merge` joins the shard files. Returns a summary dict.
@@ -311,6 +314,10 @@ def sweep_to_file(config: SweepConfig, out: str | os.PathLike, *, robot: Robot |
                     store.write_references(chunk.references, chunk.reference_heights)
                 store.write_chunk(chunk.start, chunk.stop, chunk.metrics, chunk.trajectories)
                 bar.update(chunk.stop - chunk.start)
+                if (stop := stop_requested()) is not None:
+                    raise stop
+        if (stop := stop_requested()) is not None:
+            raise stop
         timings["wall_s"] = time.perf_counter() - started
         attrs = {"device": describe_devices(devs), "backend": backend, "timings": timings,
                  "chunk_size": plan.chunk_size, "n_chunks": plan.n_chunks, "traj_stride_steps": TRAJ_STRIDE,

@@ -181,3 +181,16 @@ def test_a_full_disk_is_one_line_and_a_resume_finishes(reference_file, small_dis
     filler.unlink()
     finish(out)
     same_results(reference_file, out)
+
+
+@pytest.mark.parametrize("after_s", [0.5, 1.5, 3.0])
+def test_an_early_sigint_is_never_swallowed(tmp_path, after_s):
+    """SIGINT during the imports, the backend start or the compile: the sweep stops (exit 130), it never runs on to
+    a finished file and exit 0."""
+    out = tmp_path / "x.h5"
+    proc = start(*GRID[:-2], "--backend", "mjx", "--out", str(out))
+    time.sleep(after_s)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=300)
+    assert proc.returncode == 130, err[-2000:]
+    assert not out.exists() and "Traceback" not in err

@@ -1,0 +1,31 @@
+"""Stopping on SIGINT, SIGTERM and SIGHUP: a handler that records the signal and raises `Stopped` in the main thread.
+
+Installed by the console entry (mjxsweep._entry) before JAX is imported, or by cli.main for in-process callers;
+never by importing the library.
+"""
+
+import signal
+
+
+class Stopped(BaseException):
+    """SIGINT, SIGTERM or SIGHUP, raised in the main thread."""
+
+    def __init__(self, signum: int):
+        super().__init__(signal.Signals(signum).name)
+        self.signum = signum
+
+
+def install_stop_handlers() -> tuple[dict, list[int]]:
+    """Handlers that record the signal and raise Stopped; a signal the parent set to be ignored stays ignored.
+    Returns the previous handlers and the (growing) list of signals received."""
+    received: list[int] = []
+
+    def stop(signum, _frame):
+        received.append(signum)
+        raise Stopped(signum)
+
+    previous = {}
+    for s in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
+        if signal.getsignal(s) is not signal.SIG_IGN:
+            previous[s] = signal.signal(s, stop)
+    return previous, received
