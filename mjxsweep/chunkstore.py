@@ -250,8 +250,10 @@ class ChunkStore:
     def finalize(self, attrs: dict[str, Any], traj_dt_s: float, contents: tuple[dict, dict] | None = None) -> Path:
         """Assemble the finished file (or the shard file), rename it into place, remove the partial folder."""
         lo, hi = shard_range(self.config.n_configs, self.shard)
-        metrics, traj = contents or self.read_all()
-        done = self.done
+        metrics, traj = contents or self.read_all()  # verified as they were read: the names say what is done
+        done = np.zeros(self.config.n_configs, bool)
+        for start, stop, _, _ in self._files()[0]:
+            done[start:stop] = True
         if not done[lo:hi].all():
             raise StorageError(f"{self.dir}: {int((~done[lo:hi]).sum())} configurations are not computed yet")
         attrs = {"start_time": self.meta["start_time"], **attrs}
