@@ -81,6 +81,7 @@ class NativeBackend:
         snaps = np.repeat(qpos(state)[:, None, :], len(spec.snapshot_steps), axis=1).astype(np.float32)
         live = np.ones(batch, bool)
         models = [m] * batch
+        f32 = lambda x: jnp.asarray(x, jnp.float32)
         with mj_rollout.Rollout(nthread=self.nthread) as pool:
             for i in range(spec.n_steps):
                 q = qpos(state)[:, kq]
@@ -94,7 +95,6 @@ class NativeBackend:
                 live &= ok
                 state[live] = new[live]  # a diverged run stays frozen at its last finite state
                 grf = np.where(live, sens[:, 0, :].sum(axis=1), 0.0)
-                f32 = lambda x: jnp.asarray(x, jnp.float32)
                 acc, h, rec = self._post(acc, f32(qpos(state)), f32(state[:, 1 + nq:1 + nq + nv]), f32(grf), motor,
                                          jnp.asarray(ok))
                 heights[:, i] = np.asarray(h)

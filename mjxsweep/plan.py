@@ -99,10 +99,13 @@ class SweepPlan:
         """Run index of flat configurations."""
         return np.searchsorted(self.run_starts, flat, side="right") - 1
 
+    def _first_configs(self, rows: np.ndarray) -> np.ndarray:
+        """Flat index of the first configuration of each run row (reference rows give run 0's, unused)."""
+        return self.run_starts[np.clip(rows - self.n_refs, 0, self.n_runs - 1)] if self.n_runs else rows
+
     def row_points(self, rows: np.ndarray) -> FlatGrid:
         """The configurations of plan rows (references first)."""
-        runs = self.run_starts[np.clip(rows - self.n_refs, 0, self.n_runs - 1)] if self.n_runs else rows
-        grid = self.grid.take(runs)
+        grid = self.grid.take(self._first_configs(rows))
         if not self.n_refs:
             return grid
         refs = self.refs.take(np.clip(rows, 0, self.n_refs - 1))
@@ -113,7 +116,7 @@ class SweepPlan:
     def references_of(self, rows: np.ndarray) -> np.ndarray:
         """Reference index of plan rows (a reference row is its own)."""
         is_ref = rows < self.n_refs
-        flat = self.run_starts[np.clip(rows - self.n_refs, 0, self.n_runs - 1)] if self.n_runs else rows
+        flat = self._first_configs(rows)
         of = np.zeros_like(flat) if self.ref_of is None else self.ref_of[flat]
         return np.where(is_ref, rows, of)
 
