@@ -26,12 +26,12 @@ from .native import NativeBackend, native_model
 from .plan import SweepPlan
 from .program_cache import cache_dir as program_cache_dir, compiled_program, model_bytes
 from .robots import Robot
-from .rollout import RunOutput, RunParams, RunSpec, rollout, run_metrics
+from .rollout import ModelOptions, RunOutput, RunParams, RunSpec, rollout, run_metrics
 
 BACKENDS = ("mjx", "native")
 MAX_TRAJ_PER_CHUNK = 64  # static number of trajectory rows a chunk can return
 TRAJ_STRIDE = 10  # kept trajectories are decimated to every 10th physics step
-PYTREES = (RunParams, ControlParams, RunOutput, Accumulators, Criteria)  # for the program cache's serialisation
+PYTREES = (RunParams, ControlParams, ModelOptions, RunOutput, Accumulators, Criteria)  # for the program cache's serialisation
 
 
 @dataclasses.dataclass(frozen=True)
@@ -74,6 +74,14 @@ def check_release(config: SweepConfig, robot: Robot, mj_model: mujoco.MjModel | 
         raise ConfigError(f"k_total: {max(config.k_total)!r} is out of range; allowed: 0 < k_total <= {stiffest:.0f} "
                           f"Nm/rad for the {robot.name} at timestep_s = {config.timestep_s:g} s (a stiffer explicit knee "
                           "spring is numerically unstable in free flight; the limit grows as 1/timestep_s²)")
+    if max(config.k_total) * max(config.active_gain) > stiffest:
+        raise ConfigError(f"active_gain: {max(config.active_gain)!r} is out of range; allowed: active_gain * k_total <= "
+                          f"{stiffest:.0f} Nm/rad for the {robot.name} at timestep_s = {config.timestep_s:g} s (the "
+                          "active law is explicit too)")
+    if max(config.hip_servo_kp) > 0 and (not layout.hip_equalities or mj_model.neq != len(layout.hip_equalities)):
+        raise ConfigError(f"hip_servo_kp: {max(config.hip_servo_kp)!r} needs a model whose equalities are exactly the "
+                          f"hip couplings hip = -knee/2 (the {robot.name}'s model has {mj_model.neq} equalities, "
+                          f"{len(layout.hip_equalities)} of them hip couplings)")
     return layout
 
 
@@ -81,13 +89,20 @@ def run_params(config: SweepConfig, grid: FlatGrid) -> RunParams:
     """Traced parameters (leaves of shape (n,)) of a flat batch."""
     lam, k = grid.lam.astype(np.float32), grid.k_total.astype(np.float32)
     full = lambda x: jnp.asarray(np.full(lam.shape, x, np.float32))
+    opt = lambda name: jnp.asarray(grid.option(name), jnp.float32)
     return RunParams(
         k_passive=jnp.asarray(lam * k),
-        control=ControlParams(k_active=jnp.asarray((1.0 - lam) * k), q_ref=full(math.radians(config.knee_rest_deg)),
+        control=ControlParams(k_active=jnp.asarray((1.0 - lam) * k * grid.option("active_gain")),
+                              d_active=jnp.asarray((1.0 - lam) * grid.option("active_kd_nms")),
+                              q_ref=full(math.radians(config.knee_rest_deg)),
                               delay_steps=jnp.asarray(grid.delay_steps, jnp.int32),
                               period_steps=jnp.asarray(grid.period_steps, jnp.int32),
                               on_steps=jnp.asarray(grid.on_steps, jnp.int32), torque_limit=full(config.torque_limit_nm)),
-        drop_height=jnp.asarray(grid.drop_height_m, jnp.float32))
+        drop_height=jnp.asarray(grid.drop_height_m, jnp.float32),
+        options=ModelOptions(one_way=opt("spring_one_way"), knee_damping=opt("knee_damping_nms"),
+                             floor_friction=opt("floor_friction"), floor_restitution=opt("floor_restitution"),
+                             hip_kp=opt("hip_servo_kp"), hip_kd=full(config.hip_servo_kd_nms),
+                             hip_limit=full(config.torque_limit_nm)))
 
 
 @functools.partial(jax.jit, static_argnames=("spec",))

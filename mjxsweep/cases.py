@@ -25,7 +25,7 @@ import mujoco
 import numpy as np
 from matplotlib.figure import Figure
 
-from .config import ConfigError, SweepConfig, read_toml, unknown_key_error
+from .config import MODEL_AXES, ConfigError, SweepConfig, read_toml, unknown_key_error
 from .grid import points
 from .metrics import STATUS_TABLE
 from .robots import get_robot, robot_config
@@ -35,7 +35,8 @@ from .sweep import run_sweep
 
 CASES_TOML = "quadruped_cases.toml"
 FORMAT_CASES = "mjxsweep.quadruped_cases/1"
-SETTINGS_KEYS = ("duration_s", "timestep_s", "knee_rest_deg", "torque_limit_nm", "min_on_ms", "model")
+SETTINGS_KEYS = ("duration_s", "timestep_s", "knee_rest_deg", "torque_limit_nm", "min_on_ms", "model", *MODEL_AXES,
+                 "hip_servo_kd_nms")
 CRITERIA_KEYS = ("settle_band_m", "max_settling_s", "min_final_height_m", "max_final_tilt_deg",
                  "knee_limit_margin_deg", "base_contact_clearance_m", "final_window_s")
 CASE_VALUES = ("k_total", "lam", "freq_hz", "delay_ms", "drop_height_m", "duty")
@@ -102,6 +103,10 @@ def parse_cases(data: dict[str, Any], path: str = "") -> CaseFile:
     snapshot_s = settings.pop("snapshot_s", [0.0, 4.0, 10.0])
     base = _prefixed("settings: ", lambda: robot_config(settings, "quadruped"))
     base = _prefixed("criteria: ", lambda: robot_config({**base.to_dict(), **criteria}))
+    for name in MODEL_AXES:
+        if len(getattr(base, name)) > 1:
+            raise ConfigError(f"settings: {name}: a case file takes one value, got {list(getattr(base, name))} (sweep "
+                              "several with `mjxsweep identify` or `mjxsweep sweep --model quadruped`)")
     if not isinstance(snapshot_s, list):
         raise ConfigError(f"settings: snapshot_s: expected a list of numbers, got {snapshot_s!r}")
     for t in snapshot_s:

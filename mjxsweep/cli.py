@@ -1,4 +1,4 @@
-"""Command line: `mjxsweep sweep | quadruped | merge | plot | calibrate | bench | compare | analyze`. Device flags
+"""Command line: `mjxsweep sweep | quadruped | identify | merge | plot | calibrate | bench | compare | analyze`. Device flags
 and process-wide JAX settings live here only."""
 
 from __future__ import annotations
@@ -20,8 +20,9 @@ from .bench import format_table, run_bench
 from .calibration import calibrate_rest_angle
 from .chunkstore import partial_dir
 from .cases import format_case_table, load_cases, run_cases
+from .identify import best_combinations, load_spec, run_identification, summary
 from .compare import compare_measured
-from .config import PRESETS, ConfigError, MjxsweepError, load_toml, parse_spec
+from .config import MODEL_AXES, PRESETS, ConfigError, MjxsweepError, load_toml, parse_spec
 from .grid import flat_grid
 from .metrics import STATUS_TABLE
 from .plots import analytic_overlay, plot_file
@@ -31,7 +32,8 @@ from .storage import check_writable, merge_shards, read_results
 from .sweep import dry_run_report, sweep_to_file, viable_share
 
 AXIS_FLAGS = {"lam": "--lam", "delay_ms": "--delay-ms", "freq_hz": "--freq-hz", "duty": "--duty",
-              "drop_height_m": "--drop-height-m", "k_total": "--k-total"}
+              "drop_height_m": "--drop-height-m", "k_total": "--k-total",
+              **{name: "--" + name.replace("_", "-") for name in MODEL_AXES}}
 
 
 def _add_sweep_args(p: argparse.ArgumentParser) -> None:
@@ -53,6 +55,9 @@ def _add_sweep_args(p: argparse.ArgumentParser) -> None:
                    "several values add a grid dimension")
     p.add_argument("--k-total", metavar="SPEC", help="total knee stiffness per knee in Nm/rad (default 1.6717); "
                    "several values add a grid dimension")
+    for name, (_, _, allowed) in MODEL_AXES.items():
+        p.add_argument("--" + name.replace("_", "-"), metavar="SPEC", help=f"model option ({allowed}); several values "
+                       "add a grid dimension (docs/quadruped_identification.md)")
     p.add_argument("--duration", type=float, metavar="S", help="simulated time after release in s (leg 2, quadruped 10)")
     p.add_argument("--chunk", type=int, metavar="N", help="configurations per device call (default: automatic)")
     p.add_argument("--max-configs", type=int, metavar="N", help="refuse a grid of more configurations than this "
@@ -143,6 +148,29 @@ def cmd_quadruped(args: argparse.Namespace) -> int:
     print(format_case_table(result))
     if result.get("images_note"):
         print(result["images_note"])
+    return 0
+
+
+def cmd_identify(args: argparse.Namespace) -> int:
+    check_writable(Path(args.out), force=args.force)
+    spec = load_spec(args.spec, duration_s=args.duration)  # validated before anything compiles
+    map_axes = tuple(args.map.split(",")) if args.map else None
+    if map_axes is not None and len(map_axes) != 2:
+        raise ConfigError(f"map: {args.map!r} needs two unknowns, e.g. active_kd_nms,knee_damping_nms")
+    print(f"identify: {spec.n_combinations} combinations x {len(spec.cases.cases)} cases = "
+          f"{spec.n_combinations * len(spec.cases.cases)} drops of {spec.duration_s:g} s", flush=True)
+    _setup_jax(args.device)
+    result = run_identification(spec, args.out, device=args.device, backend=args.backend, progress=not args.json,
+                                force=args.force, map_axes=map_axes, leg=not args.no_leg)
+    if args.json:
+        s = summary(result)
+        print(json.dumps({"path": result["path"], "figure": result["figure"], "timings": result["timings"],
+                          "device": result["device"], **{k: s[k] for k in ("n_combinations", "n_full",
+                                                                           "n_full_admissible", "best", "histogram")},
+                          "best": best_combinations(result, 5, admissible_only=True)}, default=str))
+    else:
+        print(result["report"])
+        print(f"wrote {result['path']} and {result['figure']}")
     return 0
 
 
@@ -283,6 +311,22 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--force", action="store_true", help="overwrite an existing output file")
     p.add_argument("--device", choices=("cpu", "gpu"), help="JAX device (default: the GPU when JAX sees one)")
     p.set_defaults(func=cmd_quadruped)
+    p = sub.add_parser("identify", help="sweep the quadruped's open modelling choices over the paper's seven cases and "
+                       "report which reproduce its outcomes (docs/quadruped_identification.md)", formatter_class=_Help)
+    p.add_argument("--spec", metavar="FILE", help="identification file (TOML; default: the shipped "
+                   "quadruped_identification.toml)")
+    p.add_argument("--out", default="outputs/quadruped_identification.h5", help="HDF5 output path; the agreement map "
+                   "goes next to it (.png)")
+    p.add_argument("--duration", type=float, metavar="S", help="simulated time per drop (default: the file's; a short "
+                   "horizon is a quick first pass, not the paper's criterion)")
+    p.add_argument("--map", metavar="A,B", help="the two unknowns of the agreement map (default: the two that matter "
+                   "most)")
+    p.add_argument("--no-leg", action="store_true", help="skip the single-leg admissibility check")
+    p.add_argument("--json", action="store_true", help="print a JSON summary instead of the report")
+    p.add_argument("--force", action="store_true", help="overwrite an existing output file")
+    p.add_argument("--device", choices=("cpu", "gpu"), help="JAX device (default: the GPU when JAX sees one)")
+    p.add_argument("--backend", choices=("auto", "mjx", "native"), default="auto", help="simulator (as for sweep)")
+    p.set_defaults(func=cmd_identify)
     p = sub.add_parser("merge", help="join the shard files of one grid (from `sweep --shard i/N`) into one file")
     p.add_argument("shards", nargs="+", help="shard files")
     p.add_argument("--out", default="outputs/leg_sweep.h5", help="merged HDF5 output path")

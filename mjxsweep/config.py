@@ -50,6 +50,15 @@ class SweepConfig:
     knee_rest_deg: float = 20.46  # spring rest angle q_d (knee flexion), calibrated by `mjxsweep calibrate`
     drop_height_m: tuple[float, ...] = (0.425,)  # height of the robot's height signal at release (an axis)
     torque_limit_nm: float = 2.7  # motor torque bound at the joint (Solo: 9:1 belt, 0.025 Nm/A, 12 A)
+    # Model options (axes like drop_height_m; docs/quadruped_identification.md). () = the MJCF's own value.
+    active_gain: tuple[float, ...] = (1.0,)  # active stiffness = active_gain · (1 − λ) · K_total (1: virtual spring)
+    active_kd_nms: tuple[float, ...] = (0.0,)  # velocity gain D of the active law, −(1 − λ)·D·q̇_fb (delayed, sampled)
+    spring_one_way: tuple[float, ...] = (0.0,)  # 1: the passive spring acts only while the knee flexes beyond q_d
+    knee_damping_nms: tuple[float, ...] = ()  # knee joint damping (Nms/rad); () = the MJCF's
+    floor_friction: tuple[float, ...] = ()  # sliding friction of the floor contact pairs; () = the MJCF's
+    floor_restitution: tuple[float, ...] = ()  # coefficient of restitution of the floor pairs; () = the MJCF's
+    hip_servo_kp: tuple[float, ...] = (0.0,)  # 0: hips follow −knee/2 by the MJCF's ideal equality; > 0: a PD servo
+    hip_servo_kd_nms: float = 0.1  # the hip servo's velocity gain (its torque is bounded by torque_limit_nm)
     settle_band: float = 0.02  # half-width of the settling band, fraction of (drop height - reference final height)
     settle_band_m: float = 0.0  # absolute half-width of the settling band (m); 0: settle_band, relative to the λ = 1
     # reference run (a reference pre-pass is simulated only when this is 0)
@@ -66,8 +75,8 @@ class SweepConfig:
 
     @property
     def dims(self) -> tuple[str, ...]:
-        """The grid's axes in order: drop_height_m and k_total when swept (outermost, so that identical neighbours
-        still form runs), then lam, delay_ms, freq_hz, duty."""
+        """The grid's axes in order: drop_height_m, k_total and the model options when swept (outermost, so that
+        identical neighbours still form runs), then lam, delay_ms, freq_hz, duty."""
         return tuple(a for a in EXTRA_AXES if len(getattr(self, a)) > 1) + AXES
 
     @property
@@ -94,7 +103,18 @@ class SweepConfig:
 
 
 AXES = ("lam", "delay_ms", "freq_hz", "duty")
-EXTRA_AXES = ("drop_height_m", "k_total")  # axes that become (leading) grid dimensions only with several values
+# Model options: (lo, hi, allowed). An empty tuple keeps the MJCF's value (only where the default is empty).
+MODEL_AXES: dict[str, tuple[float, float, str]] = {
+    "active_gain": (0.0, 100.0, "0 <= active_gain <= 100 (1 = the virtual spring (1 - lam) * k_total)"),
+    "active_kd_nms": (0.0, 10.0, "0 <= active_kd_nms <= 10 Nms/rad"),
+    "spring_one_way": (0.0, 1.0, "0 (two-way spring) or 1 (one-way)"),
+    "knee_damping_nms": (0.0, 10.0, "0 <= knee_damping_nms <= 10 Nms/rad, or empty for the MJCF's"),
+    "floor_friction": (0.0, 10.0, "0 <= floor_friction <= 10, or empty for the MJCF's"),
+    "floor_restitution": (0.0, 0.95, "0 <= floor_restitution <= 0.95, or empty for the MJCF's"),
+    "hip_servo_kp": (0.0, 1000.0, "0 (ideal hip equality) or 0 < hip_servo_kp <= 1000 Nm/rad"),
+}
+# Axes that become (leading) grid dimensions only with several values, in this order.
+EXTRA_AXES = ("drop_height_m", "k_total", *MODEL_AXES)
 
 # Named grids. 'dense': λ step 0.01 × delay 1 ms × 15 frequencies 20–1000 Hz (roughly log-spaced, each a whole
 # number of 1 ms steps) × duty 10–100 % = 101 × 71 × 15 × 10 = 1 075 650 configurations.
@@ -138,11 +158,19 @@ def validate(config: SweepConfig) -> SweepConfig:
     _check_axis("duty", config.duty, 0.0, 1.0, lo_open=True, allowed="0 < duty <= 1 (a fraction, 0.25 not 25)")
     _check_axis("drop_height_m", config.drop_height_m, 0.05, 10.0, allowed="0.05 .. 10 m")
     _check_axis("k_total", config.k_total, 0.0, 1e4, lo_open=True, allowed="0 < k_total <= 1e4 Nm/rad")
+    for name, (lo, hi, allowed) in MODEL_AXES.items():
+        values = getattr(config, name)
+        if values or FIELDS[name].default != ():  # empty = the MJCF's value, where that is the default
+            _check_axis(name, values, lo, hi, allowed=allowed)
+    if any(v not in (0.0, 1.0) for v in config.spring_one_way):
+        raise _range_error("spring_one_way", next(v for v in config.spring_one_way if v not in (0.0, 1.0)),
+                           MODEL_AXES["spring_one_way"][2])
     scalars = {
         "duration_s": (0.1, 600.0, "0.1 .. 600 s"),
         "min_on_ms": (0.0, 1000.0, "0 .. 1000 ms"),
         "knee_rest_deg": (0.0, 140.0, "0 .. 140 degrees of knee flexion"),
         "torque_limit_nm": (0.0, 1e4, "0 .. 1e4 Nm (use a large value for no bound)"),
+        "hip_servo_kd_nms": (0.0, 10.0, "0 .. 10 Nms/rad"),
         "settle_band": (0.0, 1.0, "0 < settle_band <= 1"),
         "settle_band_m": (0.0, 1.0, "0 (relative band) or 0 < settle_band_m <= 1 m"),
         "max_settling_s": (0.0, 600.0, "0 .. 600 s"),

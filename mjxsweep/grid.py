@@ -1,8 +1,8 @@
 """Grid axes (or a list of points) -> a flat batch of per-configuration values, delays and periods in whole
 physics steps; the runs of identical neighbours; shards of the flat range.
 
-Flat index order is C order over `config.dims` (lam, delay, freq, duty, then drop_height_m and k_total when
-swept), so `flat.reshape(config.grid_shape)` restores the axes.
+Flat index order is C order over `config.dims` (drop_height_m, k_total and the model options when swept, then lam,
+delay, freq, duty), so `flat.reshape(config.grid_shape)` restores the axes.
 """
 
 from __future__ import annotations
@@ -13,7 +13,7 @@ import warnings
 
 import numpy as np
 
-from .config import ConfigError, SweepConfig
+from .config import MODEL_AXES, ConfigError, SweepConfig
 
 
 def _steps(seconds: np.ndarray, dt: float) -> np.ndarray:
@@ -58,13 +58,36 @@ class FlatGrid:
     on_steps: np.ndarray  # (n,) int32
     drop_height_m: np.ndarray  # (n,) float64 (MuJoCo C starts from it exactly; MJX from its float32)
     k_total: np.ndarray  # (n,) float32, Nm/rad
+    options: dict[str, np.ndarray] = dataclasses.field(default_factory=dict)  # MODEL_AXES -> (n,) float32; NaN =
+    # the MJCF's value; a missing key = its config default (see option())
+
+    def option(self, name: str) -> np.ndarray:
+        """(n,) float32 values of a model option (NaN = the MJCF's)."""
+        if name in self.options:
+            return self.options[name]
+        return np.full(self.size, OPTION_DEFAULTS[name], np.float32)
 
     @property
     def size(self) -> int:
         return int(self.lam.shape[0])
 
     def take(self, rows: np.ndarray) -> FlatGrid:
-        return FlatGrid(**{f.name: getattr(self, f.name)[rows] for f in dataclasses.fields(self)})
+        return FlatGrid(**{f.name: getattr(self, f.name)[rows] for f in dataclasses.fields(self) if f.name != "options"},
+                        options={k: v[rows] for k, v in self.options.items()})
+
+    def where(self, mask: np.ndarray, other: FlatGrid) -> FlatGrid:
+        """Rows of self where `mask`, else of `other` (same length)."""
+        keys = set(self.options) | set(other.options)
+        return FlatGrid(**{f.name: np.where(mask, getattr(self, f.name), getattr(other, f.name))
+                           for f in dataclasses.fields(self) if f.name != "options"},
+                        options={k: np.where(mask, self.option(k), other.option(k)) for k in sorted(keys)})
+
+    def model_key(self, skip: tuple[str, ...] = ()) -> np.ndarray:
+        """(n, m) float64 of everything that sets the simulated model besides λ and the controller timing: the drop
+        height, K_total and the model options but `skip` (NaN, the MJCF's value, encoded as -1)."""
+        cols = [self.drop_height_m, self.k_total.astype(np.float64)] + [self.option(k).astype(np.float64)
+                                                                       for k in MODEL_AXES if k not in skip]
+        return np.nan_to_num(np.stack(cols, axis=1), nan=-1.0)
 
     @property
     def history_len(self) -> int:
@@ -77,15 +100,31 @@ def history_bucket(needed: int) -> int:
     return max(128, 1 << (needed - 1).bit_length())
 
 
-def points(config: SweepConfig, *, lam, delay_ms, freq_hz, duty, drop_height_m, k_total) -> FlatGrid:
-    """A flat batch of arbitrary configurations (1-D arrays of equal length, or scalars)."""
+OPTION_DEFAULTS = {"active_gain": 1.0, "active_kd_nms": 0.0, "spring_one_way": 0.0, "knee_damping_nms": np.nan,
+                   "floor_friction": np.nan, "floor_restitution": np.nan, "hip_servo_kp": 0.0}
+assert set(OPTION_DEFAULTS) == set(MODEL_AXES)
+
+
+def _option_value(config: SweepConfig, name: str) -> float:
+    values = getattr(config, name)
+    return float(values[0]) if values else np.nan
+
+
+def points(config: SweepConfig, *, lam, delay_ms, freq_hz, duty, drop_height_m, k_total, **options) -> FlatGrid:
+    """A flat batch of arbitrary configurations (1-D arrays of equal length, or scalars). Model options (MODEL_AXES
+    names) default to the config's first value (NaN: the MJCF's)."""
     dt = config.timestep_s
-    lam, delay_ms, freq_hz, duty, drop, k = np.broadcast_arrays(*(np.atleast_1d(np.asarray(x, float)) for x in (
-        lam, delay_ms, freq_hz, duty, drop_height_m, k_total)))
+    unknown = set(options) - set(MODEL_AXES)
+    if unknown:
+        raise ConfigError(f"{sorted(unknown)[0]}: not a model option; known: {', '.join(MODEL_AXES)}")
+    opts = {k: options.get(k, _option_value(config, k)) for k in MODEL_AXES}
+    lam, delay_ms, freq_hz, duty, drop, k, *opt = np.broadcast_arrays(*(np.atleast_1d(np.asarray(x, float)) for x in (
+        lam, delay_ms, freq_hz, duty, drop_height_m, k_total, *opts.values())))
     per = period_steps(freq_hz, dt)
     return FlatGrid(lam=lam.astype(np.float32), delay_steps=delay_steps(delay_ms * 1e-3, dt).astype(np.int32),
                     period_steps=per.astype(np.int32), on_steps=on_steps(per, duty, config.min_on_ms * 1e-3, dt),
-                    drop_height_m=drop.astype(np.float64), k_total=k.astype(np.float32))
+                    drop_height_m=drop.astype(np.float64), k_total=k.astype(np.float32),
+                    options={n: v.astype(np.float32) for n, v in zip(opts, opt)})
 
 
 def flat_grid(config: SweepConfig) -> FlatGrid:
@@ -95,16 +134,20 @@ def flat_grid(config: SweepConfig) -> FlatGrid:
                 "freq_hz": period_steps(np.array(config.freq_hz), dt), "duty": np.array(config.duty),
                 "drop_height_m": np.array(config.drop_height_m, np.float64),
                 "k_total": np.array(config.k_total, np.float32)}
+    per_axis |= {k: np.array(getattr(config, k) or (np.nan,), np.float32) for k in MODEL_AXES}
     mesh = dict(zip(config.dims, (m.ravel() for m in np.meshgrid(*(per_axis[a] for a in config.dims), indexing="ij"))))
     flat = lambda a: mesh[a] if a in mesh else np.full(config.n_configs, per_axis[a][0])
     per = flat("freq_hz").astype(np.int32)
     return FlatGrid(lam=flat("lam"), delay_steps=flat("delay_ms").astype(np.int32), period_steps=per,
                     on_steps=on_steps(per, flat("duty"), config.min_on_ms * 1e-3, dt),
-                    drop_height_m=flat("drop_height_m"), k_total=flat("k_total"))
+                    drop_height_m=flat("drop_height_m"), k_total=flat("k_total"),
+                    options={k: flat(k) for k in MODEL_AXES})
 
 
 STORED = {"delay_ms": "delay_s"}  # axis name in the config -> in files (delays are stored in seconds)
-AXIS_UNITS = {"lam": "1", "delay_s": "s", "freq_hz": "Hz", "duty": "1", "drop_height_m": "m", "k_total": "Nm/rad"}
+AXIS_UNITS = {"lam": "1", "delay_s": "s", "freq_hz": "Hz", "duty": "1", "drop_height_m": "m", "k_total": "Nm/rad",
+              "active_gain": "1", "active_kd_nms": "Nms/rad", "spring_one_way": "1", "knee_damping_nms": "Nms/rad",
+              "floor_friction": "1", "floor_restitution": "1", "hip_servo_kp": "Nm/rad"}
 
 
 def axis_values(config: SweepConfig) -> dict[str, np.ndarray]:
@@ -124,14 +167,14 @@ def run_starts(grid: FlatGrid, lo: int = 0, hi: int | None = None) -> np.ndarray
 
     Two neighbouring configurations (C order) are the same simulation when their λ and whole-step delay, period and
     motor window agree: e.g. every duty at 1 kHz (the window is one step), or duties that round to the same window.
-    At λ = 1 the motor is off (K_active = 0), so delay, rate and duty do not matter at all. The drop height and
-    K_total must agree too. The sweep simulates the first configuration of each run and copies its metrics to the
+    At λ = 1 the motor is off (K_active = 0), so delay, rate and duty do not matter at all. The drop height,
+    K_total and the model options must agree too. The sweep simulates the first configuration of each run and copies its metrics to the
     rest of the run.
     """
     hi = grid.size if hi is None else hi
     motor_off = grid.lam[lo:hi] == 1.0
-    key = np.stack([grid.lam[lo:hi], grid.drop_height_m[lo:hi], grid.k_total[lo:hi]]
-                   + [np.where(motor_off, 0, a[lo:hi]) for a in (grid.delay_steps, grid.period_steps, grid.on_steps)])
+    key = np.concatenate([np.stack([grid.lam[lo:hi]] + [np.where(motor_off, 0, a[lo:hi]) for a in (
+        grid.delay_steps, grid.period_steps, grid.on_steps)]), grid.take(np.arange(lo, hi)).model_key().T])
     new = np.ones(hi - lo, bool)
     new[1:] = (key[:, 1:] != key[:, :-1]).any(axis=0)
     return lo + np.flatnonzero(new).astype(np.int64)

@@ -9,6 +9,7 @@ that `mujoco.rollout` returns has no constraint forces).
 
 from __future__ import annotations
 
+import copy
 import functools
 import os
 
@@ -19,7 +20,8 @@ import numpy as np
 from mujoco import rollout as mj_rollout
 
 from .grid import FlatGrid
-from .rollout import MAX_SPEED, RunOutput, RunParams, RunSpec, initial_carry, knee_torques, observe
+from .rollout import MAX_SPEED, ModelOptions, RunOutput, RunParams, RunSpec, hip_torques, initial_carry, knee_torques, \
+    observe, restitution_ratio, spring_torque
 from .robots.base import Robot
 
 ROLLOUT_CHUNK = 256  # configurations per thread task: the default split left one of two cores idle (measured)
@@ -41,6 +43,23 @@ def native_model(robot: Robot, path=None, timestep_s: float | None = None) -> mu
         m.opt.timestep = timestep_s
     m.opt.solver = mujoco.mjtSolver.mjSOL_NEWTON
     m.opt.iterations, m.opt.ls_iterations, m.opt.tolerance = 100, 50, 1e-8  # MuJoCo's defaults: converged
+    return m
+
+
+def option_model(model: mujoco.MjModel, layout, knee_damping: float, floor_friction: float,
+                 floor_restitution: float, hip_servo: bool) -> mujoco.MjModel:
+    """A copy of `model` with one configuration's model options (NaN keeps the MJCF's value; rollout.with_options
+    is the MJX twin). A hip servo disables the equalities (check_release ensures they are the hip couplings)."""
+    m = copy.copy(model)
+    kd, fp = list(layout.knee_dof), list(layout.floor_pairs)
+    if not np.isnan(knee_damping):
+        m.dof_damping[kd] = knee_damping
+    if not np.isnan(floor_friction):
+        m.pair_friction[fp, :2] = floor_friction
+    if not np.isnan(floor_restitution):
+        m.pair_solref[fp, 1] = restitution_ratio(np.float64(floor_restitution), np)
+    if hip_servo:
+        m.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_EQUALITY
     return m
 
 
@@ -67,11 +86,16 @@ class NativeBackend:
         batch = int(np.shape(params.k_passive)[0])
         nq, nv = m.nq, m.nv
         kq, kd = np.array(lay.knee_qpos), np.array(lay.knee_dof)
+        hq, hd = np.array(lay.hip_qpos), np.array(lay.hip_dof)
         state = np.tile(self.state0, (batch, 1))  # state = [time, qpos, qvel, ...]
         state[:, 1 + lay.height_qpos] = points.drop_height_m
         qpos = lambda s: s[:, 1:1 + nq]
-        k_p = np.asarray(params.k_passive, np.float64)[:, None]
-        q_ref = np.asarray(params.control.q_ref, np.float64)[:, None]
+        qvel = lambda s: s[:, 1 + nq:1 + nq + nv]
+        col = lambda x: np.asarray(x, np.float64)[:, None]
+        k_p, q_ref = col(params.k_passive), col(params.control.q_ref)
+        opts = ModelOptions(*(col(x) for x in params.options))
+        models = self._models(opts)
+        hip_servo = bool((opts.hip_kp > 0).any())
         ctrl, acc = self._init(jnp.asarray(qpos(state), jnp.float32))
         out = np.empty((batch, 1, state.shape[1]))
         sens = np.empty((batch, 1, m.nsensordata))
@@ -80,22 +104,24 @@ class NativeBackend:
         records = {k: np.empty((batch, spec.n_steps), np.float32) for k in spec.record}
         snaps = np.repeat(qpos(state)[:, None, :], len(spec.snapshot_steps), axis=1).astype(np.float32)
         live = np.ones(batch, bool)
-        models = [m] * batch
-        f32 = lambda x: jnp.asarray(x, jnp.float32)
+        f32 = lambda x: jnp.asarray(np.asarray(x, np.float32))  # cast on the host: a device cast is a dispatch
         with mj_rollout.Rollout(nthread=self.nthread) as pool:
             for i in range(spec.n_steps):
-                q = qpos(state)[:, kq]
-                ctrl, motor, _ = self._pre(params, ctrl, jnp.asarray(q, jnp.float32))
-                # the spring in float64 from the float64 state (MuJoCo C's precision); the motor from the controller
-                force[:, 0, kd] = -k_p * (q - q_ref) + np.asarray(motor.torque, np.float64)
+                q, qd = qpos(state)[:, kq], qvel(state)[:, kd]
+                ctrl, motor, _ = self._pre(params, ctrl, f32(q), f32(qd))
+                # the spring and the hip servo in float64 from the float64 state (MuJoCo C's precision); the motor
+                # from the controller
+                force[:, 0, kd] = spring_torque(k_p, q_ref, opts.one_way, q, np) + np.asarray(motor.torque, np.float64)
+                if hip_servo:
+                    force[:, 0, hd] = hip_torques(opts, qpos(state)[:, hq], qvel(state)[:, hd], q, np)
                 pool.rollout(models, self.datas, state, force, control_spec=mujoco.mjtState.mjSTATE_QFRC_APPLIED,
                              nstep=1, skip_checks=True, state=out, sensordata=sens, chunk_size=ROLLOUT_CHUNK)
                 new = out[:, 0, :]
-                ok = np.isfinite(new).all(axis=1) & (np.abs(new[:, 1 + nq:1 + nq + nv]) < MAX_SPEED).all(axis=1)
+                ok = np.isfinite(new).all(axis=1) & (np.abs(qvel(new)) < MAX_SPEED).all(axis=1)
                 live &= ok
                 state[live] = new[live]  # a diverged run stays frozen at its last finite state
                 grf = np.where(live, sens[:, 0, :].sum(axis=1), 0.0)
-                acc, h, rec = self._post(acc, f32(qpos(state)), f32(state[:, 1 + nq:1 + nq + nv]), f32(grf), motor,
+                acc, h, rec = self._post(acc, f32(qpos(state)), f32(qvel(state)), f32(grf), motor,
                                          jnp.asarray(ok))
                 heights[:, i] = np.asarray(h)
                 for k in spec.record:
@@ -105,3 +131,20 @@ class NativeBackend:
                         snaps[:, j] = qpos(state)
         return RunOutput(heights=heights, acc=jax.tree_util.tree_map(np.asarray, acc), records=records,
                          snapshots=snaps)
+
+    def _models(self, opts: ModelOptions) -> list[mujoco.MjModel]:
+        """One MjModel per configuration: the shared one, or a copy per distinct set of model options."""
+        keys = np.nan_to_num(np.concatenate([opts.knee_damping, opts.floor_friction, opts.floor_restitution,
+                                             opts.hip_kp > 0], axis=1), nan=-1.0)
+        made: dict[tuple, mujoco.MjModel] = {}
+        out = []
+        for row, key in enumerate(map(tuple, keys)):
+            if key == (-1.0, -1.0, -1.0, 0.0):
+                out.append(self.model)
+                continue
+            if key not in made:
+                made[key] = option_model(self.model, self.spec.layout, float(opts.knee_damping[row, 0]),
+                                         float(opts.floor_friction[row, 0]), float(opts.floor_restitution[row, 0]),
+                                         bool(opts.hip_kp[row, 0] > 0))
+            out.append(made[key])
+        return out

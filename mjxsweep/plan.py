@@ -110,8 +110,7 @@ class SweepPlan:
             return grid
         refs = self.refs.take(np.clip(rows, 0, self.n_refs - 1))
         is_ref = rows < self.n_refs
-        return FlatGrid(**{f.name: np.where(is_ref, getattr(refs, f.name), getattr(grid, f.name))
-                           for f in dataclasses.fields(FlatGrid)})
+        return refs.where(is_ref, grid)
 
     def references_of(self, rows: np.ndarray) -> np.ndarray:
         """Reference index of plan rows (a reference row is its own)."""
@@ -121,22 +120,27 @@ class SweepPlan:
         return np.where(is_ref, rows, of)
 
 
+ACTIVE_LAW = ("active_gain", "active_kd_nms")  # options that act only through the motor (off at λ = 1)
+
+
 def reference_pass(config: SweepConfig, grid: FlatGrid) -> tuple[FlatGrid | None, np.ndarray | None]:
-    """The λ = 1 runs the verdict needs: one per distinct (drop height, K_total) of the grid, and each
-    configuration's index among them (None when all share reference 0). None, None for an absolute band."""
+    """The λ = 1 runs the verdict needs: one per distinct model (drop height, K_total, the model options but the
+    active law's, which a λ = 1 run does not use) of the grid, and each configuration's index among them (None when
+    all share reference 0). None, None for an absolute band."""
     if config.settle_band_m > 0:
         return None, None
-    pairs = np.stack([grid.drop_height_m, grid.k_total.astype(np.float64)], axis=1)
-    if (pairs == pairs[:1]).all():
-        unique, ref_of = pairs[:1], None
+    key = grid.model_key(skip=ACTIVE_LAW)
+    if (key == key[:1]).all():
+        first, ref_of = np.zeros(1, np.int64), None
     else:
-        unique, ref_of = np.unique(pairs, axis=0, return_inverse=True)
+        _, first, ref_of = np.unique(key, axis=0, return_index=True, return_inverse=True)
         ref_of = ref_of.reshape(-1).astype(np.int32)
-    n = unique.shape[0]
+    n = first.size
     ones = np.ones(n, np.int32)
-    refs = FlatGrid(lam=np.ones(n, np.float32), delay_steps=np.zeros(n, np.int32), period_steps=ones, on_steps=ones,
-                    drop_height_m=unique[:, 0].copy(), k_total=unique[:, 1].astype(np.float32))
-    return refs, ref_of
+    models = grid.take(first)
+    passive = {k: v for k, v in models.options.items() if k not in ACTIVE_LAW}
+    return dataclasses.replace(models, lam=np.ones(n, np.float32), delay_steps=np.zeros(n, np.int32),
+                               period_steps=ones, on_steps=ones, options=passive), ref_of
 
 
 def make_plan(config: SweepConfig, robot: Robot, devices: list[jax.Device], grid: FlatGrid | None = None,

@@ -27,12 +27,26 @@ MAX_SPEED = 1e3
 STATE_FIELDS = ("time", "qpos", "qvel", "act", "qacc_warmstart", "qfrc_applied", "qfrc_constraint")
 
 
+class ModelOptions(NamedTuple):
+    """Per-configuration model options (config.MODEL_AXES; traced scalars). NaN = keep the MJCF's value."""
+
+    one_way: jax.Array  # 1.0: the passive spring acts only while q > q_d (knee flexed beyond its rest angle)
+    knee_damping: jax.Array  # Nms/rad of every knee joint
+    floor_friction: jax.Array  # sliding friction of the floor contact pairs
+    floor_restitution: jax.Array  # restitution e of the floor pairs (their solref damping ratio, restitution_ratio)
+    hip_kp: jax.Array  # Nm/rad; 0: the hip equalities of the MJCF, > 0: they are off and a bounded PD servo holds
+    # each hip at −knee/2
+    hip_kd: jax.Array  # Nms/rad, the servo's velocity gain
+    hip_limit: jax.Array  # Nm, the servo's torque bound
+
+
 class RunParams(NamedTuple):
     """Per-configuration parameters of one run (traced scalars; batched by vmap). Every knee shares them."""
 
     k_passive: jax.Array  # Nm/rad, λ·K_total, the undelayed spring
-    control: ControlParams  # the delayed active spring
+    control: ControlParams  # the delayed active law
     drop_height: jax.Array  # m, the height signal at release
+    options: ModelOptions  # the model options
 
 
 @dataclasses.dataclass(frozen=True)
@@ -58,11 +72,47 @@ class RunOutput(NamedTuple):
     snapshots: jax.Array  # (len(snapshot_steps), nq) qpos
 
 
-def knee_torques(params: RunParams, ctrl: ControllerState, q: jax.Array) -> tuple[ControllerState, MotorOutput, jax.Array]:
-    """Controller stage for the K knee angles `q` (K,): the per-knee controller states, the motor output and
-    the total knee torque (spring + motor) to apply this step."""
-    ctrl, motor = jax.vmap(controller_step, in_axes=(None, 0, 0))(params.control, ctrl, q)
-    return ctrl, motor, -params.k_passive * (q - params.control.q_ref) + motor.torque
+def restitution_ratio(e, xp=jnp):
+    """The damping ratio ζ of a linear spring-damper contact whose rebound speed is e times its impact speed,
+    e = exp(−πζ/√(1 − ζ²)); e = 0 -> 1 (critically damped: MuJoCo's default contact)."""
+    log_e = xp.log(xp.maximum(e, 1e-12))
+    return xp.where(e > 0, -log_e / xp.sqrt(np.pi ** 2 + log_e ** 2), 1.0)
+
+
+def spring_torque(k_passive, q_ref, one_way, q, xp=jnp):
+    """The undelayed passive spring −k (q − q_d): two-way, or one-way (zero while q < q_d); NumPy or JAX."""
+    acts = xp.where((one_way > 0) & (q < q_ref), 0.0, 1.0)
+    return -k_passive * (q - q_ref) * acts
+
+
+def hip_torques(opts: ModelOptions, q_hip, qd_hip, q_knee, xp=jnp):
+    """The hip servo: clip(kp (−q_knee/2 − q_hip) − kd q̇_hip, ±limit) where hip_kp > 0, else 0; NumPy or JAX."""
+    tau = opts.hip_kp * (-0.5 * q_knee - q_hip) - opts.hip_kd * qd_hip
+    return xp.where(opts.hip_kp > 0, xp.clip(tau, -opts.hip_limit, opts.hip_limit), 0.0)
+
+
+def knee_torques(params: RunParams, ctrl: ControllerState, q: jax.Array, qd: jax.Array
+                 ) -> tuple[ControllerState, MotorOutput, jax.Array]:
+    """Controller stage for the K knee angles `q` and velocities `qd` (K,): the per-knee controller states, the
+    motor output and the total knee torque (spring + motor) to apply this step."""
+    ctrl, motor = jax.vmap(controller_step, in_axes=(None, 0, 0, 0))(params.control, ctrl, q, qd)
+    spring = spring_torque(params.k_passive, params.control.q_ref, params.options.one_way, q)
+    return ctrl, motor, spring + motor.torque
+
+
+def with_options(model: mjx.Model, data: mjx.Data, opts: ModelOptions, layout: Layout) -> tuple[mjx.Model, mjx.Data]:
+    """The model and release state with a configuration's options set (a NaN option keeps the MJCF's value)."""
+    keep = lambda option, new, old: jnp.where(jnp.isnan(option), old, new)
+    kd, fp = np.array(layout.knee_dof), np.array(layout.floor_pairs, int)
+    damping = model.dof_damping.at[kd].set(keep(opts.knee_damping, opts.knee_damping, model.dof_damping[kd]))
+    friction = model.pair_friction.at[fp, :2].set(keep(opts.floor_friction, opts.floor_friction,
+                                                       model.pair_friction[fp, :2]))
+    solref = model.pair_solref.at[fp, 1].set(keep(opts.floor_restitution, restitution_ratio(opts.floor_restitution),
+                                                  model.pair_solref[fp, 1]))
+    model = model.replace(dof_damping=damping, pair_friction=friction, pair_solref=solref)
+    eq = np.array(layout.hip_equalities, int)
+    data = data.replace(eq_active=data.eq_active.at[eq].set(data.eq_active[eq] & (opts.hip_kp <= 0)))
+    return model, data
 
 
 def initial_carry(spec: RunSpec, qpos0: jax.Array) -> tuple[ControllerState, Accumulators]:
@@ -101,14 +151,18 @@ def rollout(model: mjx.Model, data0: mjx.Data, params: RunParams, spec: RunSpec)
     """Drop the robot from `data0` (its height signal replaced by `params.drop_height`) for spec.n_steps steps."""
     lay = spec.layout
     kq, kd = np.array(lay.knee_qpos), np.array(lay.knee_dof)
+    hq, hd = np.array(lay.hip_qpos), np.array(lay.hip_dof)
     data0 = data0.replace(qpos=data0.qpos.at[lay.height_qpos].set(params.drop_height))
+    model, data0 = with_options(model, data0, params.options, lay)
 
     def step(carry, _):
         data, ctrl, acc, snaps = carry
         with jax.named_scope("controller"):
-            ctrl, motor, tau = knee_torques(params, ctrl, data.qpos[kq])
+            ctrl, motor, tau = knee_torques(params, ctrl, data.qpos[kq], data.qvel[kd])
+            tau_hip = hip_torques(params.options, data.qpos[hq], data.qvel[hd], data.qpos[kq])
+            applied = data.qfrc_applied.at[kd].set(tau).at[hd].set(tau_hip)
         with jax.named_scope("physics"):
-            stepped = physics_step(model, data.replace(qfrc_applied=data.qfrc_applied.at[kd].set(tau)), spec)
+            stepped = physics_step(model, data.replace(qfrc_applied=applied), spec)
         ok = (jnp.all(jnp.isfinite(stepped.qpos)) & jnp.all(jnp.isfinite(stepped.qvel))
               & jnp.all(jnp.abs(stepped.qvel) < MAX_SPEED))
         # Freeze a diverged run at its last finite state, so NaNs never reach its metrics or the solver. Only the

@@ -219,12 +219,13 @@ def run_sweep(config: SweepConfig, *, robot: Robot | str | None = None, device: 
 
 
 def simulate_points(config: SweepConfig, lam, delay_ms, freq_hz, duty, drop_height_m=None, k_total=None, *,
-                    device: str | None = None, backend: str = "mjx") -> np.ndarray:
+                    device: str | None = None, backend: str = "mjx", **options) -> np.ndarray:
     """Full-resolution heights (n, n_steps) of arbitrary configurations (1-D arrays of equal length n, or scalars;
-    drop height and K_total default to the config's first value). The same engine as the sweep, no dedupe."""
+    drop height, K_total and the model options (MODEL_AXES keywords) default to the config's first value). The same
+    engine as the sweep, no dedupe."""
     grid = points(config, lam=lam, delay_ms=delay_ms, freq_hz=freq_hz, duty=duty,
                   drop_height_m=config.drop_height_m[0] if drop_height_m is None else drop_height_m,
-                  k_total=config.k_total[0] if k_total is None else k_total)
+                  k_total=config.k_total[0] if k_total is None else k_total, **options)
     res = run_sweep(dataclasses.replace(config, settle_band_m=config.settle_band_m or 1.0), device=device,
                     backend=backend, progress=False, dedupe=False, grid=grid, keep_outputs=True)
     return res.outputs.heights

@@ -12,21 +12,25 @@ from mjxsweep.grid import on_steps, period_steps
 from mjxsweep.oracle import QueueController
 
 
-def jax_torques(q, k_active, q_ref, delay, period, on, limit, history_len):
-    params = ControlParams(*(jnp.asarray(x) for x in (np.float32(k_active), np.float32(q_ref), np.int32(delay),
-                                                       np.int32(period), np.int32(on), np.float32(limit))))
+def jax_torques(q, k_active, q_ref, delay, period, on, limit, history_len, d_active=0.0, qd=None):
+    qd = np.zeros_like(q) if qd is None else qd
+    params = ControlParams(*(jnp.asarray(x) for x in (np.float32(k_active), np.float32(d_active), np.float32(q_ref),
+                                                       np.int32(delay), np.int32(period), np.int32(on),
+                                                       np.float32(limit))))
 
-    def step(state, qi):
-        state, out = controller_step(params, state, qi)
+    def step(state, x):
+        state, out = controller_step(params, state, *x)
         return state, (out.torque, out.active, out.saturated)
 
-    _, (tau, active, sat) = jax.lax.scan(step, controller_init(history_len, q[0]), jnp.asarray(q, jnp.float32))
+    _, (tau, active, sat) = jax.lax.scan(step, controller_init(history_len, q[0]),
+                                         (jnp.asarray(q, jnp.float32), jnp.asarray(qd, jnp.float32)))
     return np.asarray(tau), np.asarray(active), np.asarray(sat)
 
 
-def queue_torques(q, k_active, q_ref, delay, period, on, limit):
-    c = QueueController(k_active, q_ref, delay, period, on, limit)
-    return np.array([c.step(i, float(x)) for i, x in enumerate(q)])
+def queue_torques(q, k_active, q_ref, delay, period, on, limit, d_active=0.0, qd=None):
+    qd = np.zeros_like(q) if qd is None else qd
+    c = QueueController(k_active, q_ref, delay, period, on, limit, d_active)
+    return np.array([c.step(i, float(x), float(v)) for i, (x, v) in enumerate(zip(q, qd))])
 
 
 def rule_active(n, delay, period, on):
@@ -47,9 +51,10 @@ def test_matches_event_queue(delay, period, duty):
     q = np.cumsum(rng.normal(0, 0.02, n)).astype(np.float32) + 0.3
     on = int(on_steps(np.array([period]), np.array([duty]), 1e-3, 1e-3)[0])
     assert 1 <= on <= period
-    tau, active, _ = jax_torques(q, 1.3, 0.36, delay, period, on, 100.0, 111)  # one shape: no recompiles
-    ref = queue_torques(q, 1.3, 0.36, delay, period, on, 100.0)
-    np.testing.assert_allclose(tau, ref, rtol=1e-6, atol=1e-7)
+    qd = rng.normal(0, 3.0, n).astype(np.float32)  # the PD law's velocity feedback: sampled and delayed alike
+    tau, active, _ = jax_torques(q, 1.3, 0.36, delay, period, on, 100.0, 111, 0.07, qd)  # one shape: no recompiles
+    ref = queue_torques(q, 1.3, 0.36, delay, period, on, 100.0, 0.07, qd)
+    np.testing.assert_allclose(tau, ref, rtol=1e-5, atol=1e-6)
     np.testing.assert_array_equal(active, rule_active(n, delay, period, on))
 
 

@@ -61,8 +61,13 @@ def same_results(a: Path, b: Path) -> None:
 @pytest.fixture(scope="module")
 def reference_file(tmp_path_factory):
     out = tmp_path_factory.mktemp("ref") / "full.h5"
+    t0 = time.perf_counter()
     cli(*GRID, "--out", str(out))
+    REF_WALL_S.append(time.perf_counter() - t0)  # the kill instants scale with this machine's speed
     return out
+
+
+REF_WALL_S: list[float] = []
 
 
 @pytest.mark.parametrize("trials", [10, pytest.param(100, marks=pytest.mark.slow)])
@@ -72,7 +77,7 @@ def test_sigkill_at_random_instants_always_resumes_to_the_same_file(reference_fi
     for trial in range(trials):
         out = tmp_path / f"t{trial}.h5"
         proc = start(*GRID, "--out", str(out))
-        time.sleep(rng.uniform(1.5, 5.5))  # from the imports to past the end of the run
+        time.sleep(rng.uniform(0.25, 1.05) * REF_WALL_S[0])  # from the imports to past the end of the run
         proc.send_signal(signal.SIGKILL)
         proc.wait()
         outcomes.append("finished" if out.exists() and not partial(out).exists() else

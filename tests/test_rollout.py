@@ -190,3 +190,77 @@ def test_quadruped_model_totals_two_kilograms():
     assert np.all(m.geom_contype == 0) and np.all(m.geom_conaffinity == 0)
     assert m.npair == 5 and np.all(m.pair_dim == 3) and m.neq == 4
     assert lay.contact_geoms == ("base", "FL_foot", "FR_foot", "HL_foot", "HR_foot")
+
+
+# ------------------------------------------------------------------------------------------- the model options
+
+# (λ, delay ms, Hz, options): every model option of config.MODEL_AXES at a non-default value, on the quadruped
+OPTION_POINTS = [
+    (0.0, 17, 1000, dict(active_kd_nms=0.05, spring_one_way=1.0)),
+    (0.5, 0, 1000, dict(spring_one_way=1.0, knee_damping_nms=0.0, floor_friction=0.6, floor_restitution=0.5)),
+    (0.0, 17, 1000, dict(hip_servo_kp=20.0)),
+    (0.3, 10, 100, dict(active_gain=3.0, active_kd_nms=0.02, knee_damping_nms=0.1)),
+]
+
+
+@pytest.fixture(scope="module")
+def option_config():
+    from mjxsweep.robots import robot_config
+    return robot_config({"duration_s": 0.6, "hip_servo_kp": [0.0, 20.0], "active_gain": [1.0, 3.0]}, "quadruped")
+
+
+def option_columns(config):
+    from mjxsweep.config import MODEL_AXES
+    from mjxsweep.grid import OPTION_DEFAULTS
+    lam, delay, freq, opts = zip(*OPTION_POINTS)
+    cols = {k: np.array([o.get(k, OPTION_DEFAULTS[k]) for o in opts]) for k in MODEL_AXES}
+    return dict(lam=np.array(lam), delay_ms=np.array(delay), freq_hz=np.array(freq), duty=1.0,
+                drop_height_m=1.0, **cols)
+
+
+def c_option_heights(config, lam, delay_ms, freq, opts, converged=False):
+    """MuJoCo C with the options set by hand on the MjModel (not through the engine's option code)."""
+    m = QUAD.load(timestep_s=config.timestep_s)
+    if converged:  # the native backend's solver
+        m.opt.solver, m.opt.iterations, m.opt.ls_iterations, m.opt.tolerance = mujoco.mjtSolver.mjSOL_NEWTON, 100, 50, 1e-8
+    lay = QUAD.layout(m)
+    if "knee_damping_nms" in opts:
+        m.dof_damping[list(lay.knee_dof)] = opts["knee_damping_nms"]
+    if "floor_friction" in opts:
+        m.pair_friction[:, :2] = opts["floor_friction"]  # every pair of the quadruped touches the floor
+    if "floor_restitution" in opts:
+        e = opts["floor_restitution"]
+        m.pair_solref[:, 1] = -math.log(e) / math.sqrt(math.pi ** 2 + math.log(e) ** 2)
+    kp = opts.get("hip_servo_kp", 0.0)
+    if kp:
+        m.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_EQUALITY
+    out = plain_rollout(QUAD, m, lam=lam, k_total=config.k_total[0], q_ref=math.radians(config.knee_rest_deg),
+                        torque_limit=config.torque_limit_nm, drop_height_m=1.0, n_steps=config.n_steps,
+                        active_gain=opts.get("active_gain", 1.0), active_kd=opts.get("active_kd_nms", 0.0),
+                        one_way=bool(opts.get("spring_one_way", 0.0)), hip_kp=kp, hip_kd=config.hip_servo_kd_nms,
+                        hip_limit=config.torque_limit_nm, **steps(config, delay_ms, freq, 1.0))
+    return out["heights"]
+
+
+@pytest.mark.parametrize("backend", ["mjx", "native"])
+def test_model_options_match_hand_set_mujoco_c(option_config, backend):
+    heights = simulate_points(option_config, backend=backend, **option_columns(option_config))
+    short = int(0.3 / option_config.timestep_s)
+    for i, (lam, delay, freq, opts) in enumerate(OPTION_POINTS):
+        ref = c_option_heights(option_config, lam, delay, freq, opts, converged=backend == "native")
+        err_short = np.max(np.abs(heights[i, :short] - ref[:short]))
+        err = np.max(np.abs(heights[i] - ref))
+        # native: the same float64 MuJoCo C steps (heights stored in float32); MJX: float32 against float64
+        short_tol, long_tol = (1e-6, 1e-6) if backend == "native" else (TOL_QUAD_SHORT_M, TOL_QUAD_LONG_M)
+        assert err_short < short_tol, f"{backend} {opts}: max |Δh| over 0.3 s = {err_short * 1e3:.4f} mm"
+        assert err < long_tol, f"{backend} {opts}: max |Δh| over 0.6 s = {err * 1e3:.4f} mm"
+
+
+def test_model_options_change_the_landing(option_config):
+    """Each option does something: a point with it differs from the same point without it."""
+    cols = option_columns(option_config)
+    base = {k: v for k, v in cols.items() if k in ("lam", "delay_ms", "freq_hz", "duty", "drop_height_m")}
+    heights = simulate_points(option_config, **cols)
+    plain = simulate_points(option_config, **base)
+    for i, (_, _, _, opts) in enumerate(OPTION_POINTS):
+        assert np.max(np.abs(heights[i] - plain[i])) > 1e-4, f"{opts} changed nothing"

@@ -61,6 +61,8 @@ class Layout:
     segment_length_m: float
     foot_radius_m: float
     contact_geoms: tuple[str, ...]  # geoms with a contact pair to the floor (the MuJoCo C backend's force sensors)
+    floor_pairs: tuple[int, ...] = ()  # contact pairs with the floor (a plane): the floor_* model options set them
+    hip_equalities: tuple[int, ...] = ()  # the equalities hip = −knee/2 (off when a hip servo holds the hips)
 
     @property
     def n_knees(self) -> int:
@@ -185,6 +187,9 @@ def knee_chain(mj_model: mujoco.MjModel, hips: list[int], knees: list[int], feet
                          "needs equal segments")
     floor_pairs = {mj_model.pair_geom1[p] for p in range(mj_model.npair)} | {mj_model.pair_geom2[p]
                                                                              for p in range(mj_model.npair)}
+    plane = lambda g: mj_model.geom_type[g] == mujoco.mjtGeom.mjGEOM_PLANE
+    hip_eqs = tuple(e for e in range(mj_model.neq) if mj_model.eq_type[e] == mujoco.mjtEq.mjEQ_JOINT
+                    and mj_model.eq_obj1id[e] in hips)
     return dict(knee_qpos=tuple(int(mj_model.jnt_qposadr[j]) for j in knees),
                 knee_dof=tuple(int(mj_model.jnt_dofadr[j]) for j in knees),
                 hip_qpos=tuple(int(mj_model.jnt_qposadr[j]) for j in hips),
@@ -192,4 +197,7 @@ def knee_chain(mj_model: mujoco.MjModel, hips: list[int], knees: list[int], feet
                 knee_range_rad=ranges.pop(), segment_length_m=thigh[0],
                 foot_radius_m=float(mj_model.geom_size[feet[0], 0]),
                 contact_geoms=tuple(mujoco.mj_id2name(mj_model, mujoco.mjtObj.mjOBJ_GEOM, int(g))
-                                    for g in sorted(floor_pairs) if mj_model.geom_type[g] != mujoco.mjtGeom.mjGEOM_PLANE))
+                                    for g in sorted(floor_pairs) if not plane(g)),
+                floor_pairs=tuple(p for p in range(mj_model.npair)
+                                  if plane(mj_model.pair_geom1[p]) or plane(mj_model.pair_geom2[p])),
+                hip_equalities=hip_eqs)
