@@ -30,7 +30,8 @@ from .claims import leg_claims
 from .config import MODEL_AXES, ConfigError, SweepConfig, read_toml, unknown_key_error
 from .grid import flat_grid, points
 from .metrics import STATUS_TABLE
-from .robots import robot_config
+from .backends import check_release
+from .robots import get_robot, robot_config
 from .robots.base import model_path
 from .storage import check_writable, now, write_gridded
 from .sweep import run_sweep
@@ -149,7 +150,14 @@ def load_spec(path: str | os.PathLike | None = None, *, duration_s: float | None
                      max_leg_models=max_leg, path=str(path))
     for model in spec.models:  # validate every axis with the engine's own checks (ranges, feet above the floor)
         for crit in spec.criteria:
-            quad_config(spec, model, crit)
+            cfg = quad_config(spec, model, crit)
+        robot = get_robot(cfg.robot)
+        lowest = robot.layout(robot.load(cfg.model)).standing_height(math.radians(cfg.knee_rest_deg))
+        for h in spec.drop_3_6_m:
+            if not lowest <= h <= 10.0:
+                raise ConfigError(f"drop_3_6_m: {h!r} is out of range; allowed: {lowest:.3f} .. 10 m (the feet must "
+                                  "start above the floor)")
+        check_release(cfg, robot)
     return spec
 
 
@@ -456,6 +464,7 @@ def write_identification(path: str | os.PathLike, result: dict[str, Any], attrs:
             ds.attrs["units"], ds.attrs["description"] = "1", desc
             for k, n in enumerate(names):
                 ds.dims[k].attach_scale(fh[n])
+                ds.dims[k].label = n
         fh.create_dataset("paper_success", data=result["paper"])
         g = fh.create_group("leg")
         for i, e in enumerate(result["leg"]):
