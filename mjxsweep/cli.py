@@ -153,7 +153,9 @@ def cmd_quadruped(args: argparse.Namespace) -> int:
 
 def cmd_identify(args: argparse.Namespace) -> int:
     check_writable(Path(args.out), force=args.force)
-    spec = load_spec(args.spec, duration_s=args.duration)  # validated before anything compiles
+    models = [str(Path(m).resolve()) if Path(m).is_file() else m for m in args.models.split(",")] if args.models \
+        else None  # a path from here, else a shipped name
+    spec = load_spec(args.spec, duration_s=args.duration, models=models)  # validated before anything compiles
     map_axes = tuple(args.map.split(",")) if args.map else None
     if map_axes is not None and len(map_axes) != 2:
         raise ConfigError(f"map: {args.map!r} needs two unknowns, e.g. active_kd_nms,knee_damping_nms")
@@ -319,6 +321,8 @@ def build_parser() -> argparse.ArgumentParser:
                    "goes next to it (.png)")
     p.add_argument("--duration", type=float, metavar="S", help="simulated time per drop (default: the file's; a short "
                    "horizon is a quick first pass, not the paper's criterion)")
+    p.add_argument("--models", metavar="A.xml,B.xml", help="MJCF variants to use instead of the file's (a path, or a "
+                   "shipped name such as quadruped.xml)")
     p.add_argument("--map", metavar="A,B", help="the two unknowns of the agreement map (default: the two that matter "
                    "most)")
     p.add_argument("--no-leg", action="store_true", help="skip the single-leg admissibility check")

@@ -101,11 +101,14 @@ def _numbers(name: str, raw: Any, allow_nan: bool = False) -> tuple[float, ...]:
     return tuple(out)
 
 
-def load_spec(path: str | os.PathLike | None = None, *, duration_s: float | None = None) -> IdentSpec:
+def load_spec(path: str | os.PathLike | None = None, *, duration_s: float | None = None,
+              models: list[str] | None = None) -> IdentSpec:
     """Read and validate an identification file (default: the shipped one); every value is checked by the config
-    validator, before anything compiles."""
+    validator, before anything compiles. `duration_s` and `models` override the file's."""
     path = Path(path) if path else default_spec_path()
     data = read_toml(path, "identify")
+    if models is not None:
+        data["models"] = models
     for key in data:
         if key not in KEYS:
             raise ConfigError(f"identify: {unknown_key_error(key, list(KEYS))}")
@@ -221,6 +224,17 @@ def identify(spec: IdentSpec, *, device: str | None = None, backend: str | None 
     return result
 
 
+def mjcf_value(spec: IdentSpec, name: str) -> float:
+    """The value an option left at "mjcf" has in the case file's model, written as the grid writes it (a grid value
+    equal to it stands for it), so that today's model is found in a grid that lists its value explicitly."""
+    if name != "knee_damping_nms":
+        return math.nan
+    robot = get_robot(spec.cases.config.robot)
+    m = robot.load(spec.cases.config.model or None)
+    value = float(m.dof_damping[robot.layout(m).knee_dof[0]])
+    return value if any(math.isclose(value, v, rel_tol=1e-6) for v in spec.options[name]) else math.nan
+
+
 def knee_models(spec: IdentSpec, n_agree: np.ndarray, limit: int) -> list[dict[str, float]]:
     """The distinct knee models (KNEE_OPTIONS values) of the best-agreeing combinations, most frequent first; today's
     model (the case file's) always included."""
@@ -231,7 +245,7 @@ def knee_models(spec: IdentSpec, n_agree: np.ndarray, limit: int) -> list[dict[s
     for row in idx:
         key = tuple(spec.options[k][row[2 + names.index(k)]] for k in KNEE_OPTIONS)
         counts[key] = counts.get(key, 0) + 1
-    today = tuple(float(getattr(spec.cases.config, k)[0]) if getattr(spec.cases.config, k) else math.nan
+    today = tuple(float(getattr(spec.cases.config, k)[0]) if getattr(spec.cases.config, k) else mjcf_value(spec, k)
                   for k in KNEE_OPTIONS)
     ordered = [today] + [k for k, _ in sorted(counts.items(), key=lambda kv: -kv[1]) if k != today]
     nan_eq = lambda a, b: all((x == y) or (math.isnan(x) and math.isnan(y)) for x, y in zip(a, b))
@@ -438,6 +452,33 @@ def plot_agreement(result: dict[str, Any], path: str | os.PathLike, axes: tuple[
     return path
 
 
+def plot_leg_maps(result: dict[str, Any], path: str | os.PathLike) -> Path:
+    """The single leg's paper grid under each checked knee model: viable share over duty and rate per (λ, delay)
+    (1 = lands at every rate and duty), one panel per knee model, its claims in the title."""
+    spec, leg = result["spec"], result["leg"]
+    paper = robot_config(spec.leg_grid, "leg")
+    fig = Figure(figsize=(3.6 * max(1, len(leg)) + 1, 3.4), constrained_layout=True)
+    axes = fig.subplots(1, max(1, len(leg)), squeeze=False)[0]
+    im = None
+    for ax, e in zip(axes, leg):
+        share = e["viable"].mean(axis=(2, 3))  # (lam, delay)
+        im = ax.imshow(share, origin="lower", aspect="auto", cmap="RdYlGn", vmin=0, vmax=1,
+                       extent=(min(paper.delay_ms) - 2.5, max(paper.delay_ms) + 2.5, -0.025, 1.025))
+        k = e["knee"]
+        damp = "mjcf" if math.isnan(k["knee_damping_nms"]) else f"{k['knee_damping_nms']:g}"
+        ax.set_title(f"gain {k['active_gain']:g}, D {k['active_kd_nms']:g}, one-way {k['spring_one_way']:g}, "
+                     f"damping {damp}\nclaims: {int(e['active_fails_from_30ms'])}{int(e['hybrid_lands_to_60ms'])}",
+                     fontsize=8)
+        ax.set_xlabel("delay (ms)")
+        ax.set_ylabel("λ")
+    if im is not None:
+        fig.colorbar(im, ax=axes, label="viable share over rates and duties")
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=120)
+    return path
+
+
 def write_identification(path: str | os.PathLike, result: dict[str, Any], attrs: dict[str, Any]) -> Path:
     """HDF5: dims model × criterion × every model option × drop_3_6_m × case (indices for model and criterion, names
     in attributes), per-case verdicts and metrics, `n_agree`, `admissible`, and the leg check in a group."""
@@ -491,5 +532,7 @@ def run_identification(spec: IdentSpec | str | os.PathLike | None = None,
     result = identify(spec, device=device, backend=backend, progress=progress, leg=leg)
     result["path"] = str(write_identification(out, result, {"start_time": started}))
     result["figure"] = str(plot_agreement(result, out.with_suffix(".png"), map_axes))
+    if result["leg"]:
+        result["leg_figure"] = str(plot_leg_maps(result, out.with_name(out.stem + "_leg.png")))
     result["report"] = format_report(result)
     return result

@@ -33,13 +33,15 @@ from .storage import StorageError, check_writable
 
 REFERENCE_KEY = "verdict_reference_m"  # stored with each reference: the final height (m) the verdicts used
 
+MAX_REF_TRAJ = 16  # the reference pre-pass keeps the decimated heights of its first 16 runs (the file's reference group)
+
 
 @dataclasses.dataclass
 class ChunkResult:
     """Host copy of one finished chunk: flat configurations [start, stop) and their metrics (each (stop − start,)).
 
     The chunk that holds the reference pre-pass also carries `references` (metrics of shape (n_refs,), with
-    REFERENCE_KEY) and `reference_heights` (n_refs, T). With `keep_outputs`, `outputs` holds the full host
+    REFERENCE_KEY) and `reference_heights` (min(n_refs, MAX_REF_TRAJ), T). With `keep_outputs`, `outputs` holds the full host
     RunOutput of the chunk's simulated rows [row_start, row_stop)."""
 
     index: int
@@ -96,7 +98,8 @@ def iter_chunks(config: SweepConfig, plan: SweepPlan, *, robot: Robot, devices: 
             f_start, f_stop = plan.flat_range(i)
             kept = traj_flat[(traj_flat >= f_start) & (traj_flat < f_stop)]
             ref_rows = np.arange(start, min(stop, plan.n_refs))
-            sel_rows = np.concatenate([ref_rows, plan.run_of(kept) + plan.n_refs]).astype(np.int32) - start
+            ref_traj_rows = ref_rows[:MAX_REF_TRAJ]  # a swept model can have thousands of references
+            sel_rows = np.concatenate([ref_traj_rows, plan.run_of(kept) + plan.n_refs]).astype(np.int32) - start
             if sel_rows.size > MAX_TRAJ_PER_CHUNK:
                 raise ConfigError(f"trajectories: at most {MAX_TRAJ_PER_CHUNK} kept trajectories per chunk")
             sel = np.zeros(MAX_TRAJ_PER_CHUNK, np.int32)
@@ -116,10 +119,10 @@ def iter_chunks(config: SweepConfig, plan: SweepPlan, *, robot: Robot, devices: 
                 result.references = {k: v[:n_ref] for k, v in metrics.items()} | {
                     REFERENCE_KEY: ref_final.copy(), "drop_height_m": plan.refs.drop_height_m.copy(),
                     "k_total": plan.refs.k_total.copy()}
-                result.reference_heights = traj[:n_ref]
+                result.reference_heights = traj[:ref_traj_rows.size]
             runs = plan.run_of(np.arange(f_start, f_stop)) + plan.n_refs - start  # expand runs to configurations
             result.metrics = {k: v[runs] for k, v in metrics.items()}
-            result.trajectories = {int(f): traj[n_ref + n] for n, f in enumerate(kept)}
+            result.trajectories = {int(f): traj[ref_traj_rows.size + n] for n, f in enumerate(kept)}
             return result
 
         t1 = time.perf_counter()

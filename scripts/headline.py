@@ -7,6 +7,7 @@ import sys
 
 import numpy as np
 
+from mjxsweep.claims import leg_claims
 from mjxsweep.storage import read_results
 
 
@@ -19,12 +20,12 @@ def main(path: str) -> None:
     print(f"λ = 0 at {freq[f1k]:g} Hz, viable by delay (ms) {delay_ms.tolist()}:")
     for j, d in enumerate(duty):
         print(f"  duty {d:.2f}: {viable[0, :, f1k, j].astype(int).tolist()}")
-    fails_30 = not viable[0, delay_ms >= 30 - 1e-9, f1k, :].any()
-    print(f"claim 1: at 1 kHz λ = 0 fails for every delay ≥ 30 ms: {fails_30}")
+    claims = leg_claims(viable, lam, delay_ms, freq)
+    print(f"claim 1: at 1 kHz λ = 0 fails for every delay ≥ 30 ms: {claims['active_fails_from_30ms']}")
     first_fail = delay_ms[np.argmax(~viable[0, :, f1k, -1])] if (~viable[0, :, f1k, -1]).any() else None
     print(f"         first failing delay at 1 kHz, duty 100 %: {first_fail} ms")
     hi, d60 = lam >= 0.7 - 1e-9, delay_ms <= 60 + 1e-9
-    ok = viable[np.ix_(hi, d60)].all()
+    ok = claims["hybrid_lands_to_60ms"]
     print(f"claim 2: λ ≥ 0.7 lands for every delay ≤ 60 ms at every frequency and duty: {ok}")
     if not ok:
         bad = np.argwhere(~viable[np.ix_(hi, d60)])

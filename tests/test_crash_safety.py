@@ -123,7 +123,11 @@ def test_a_second_sweep_on_the_same_output_is_refused_at_once(reference_file, tm
     deadline = time.time() + 120
     while not out.with_name(out.name + ".lock").exists() and time.time() < deadline:
         time.sleep(0.02)
-    second = cli(*GRID, "--out", str(out), "--force", check=False)
+    first.send_signal(signal.SIGSTOP)  # hold the first one while it holds the output (it cannot finish first)
+    try:
+        second = cli(*GRID, "--out", str(out), "--force", check=False)
+    finally:
+        first.send_signal(signal.SIGCONT)
     assert second.returncode == 2 and f"pid {first.pid}" in second.stderr, second.stderr
     assert second.stderr.count("\n") == 1
     assert first.wait(timeout=600) == 0

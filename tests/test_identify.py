@@ -103,6 +103,7 @@ def test_identification_file_and_leg_check(planted):
     assert {e["admissible"] for e in result["leg"]} <= {True, False}
     assert result["admissible"].shape == result["n_agree"].shape
     assert "combinations" in result["report"] and result["figure"].endswith(".png")
+    assert result["leg_figure"].endswith("_leg.png")
 
 
 @pytest.mark.parametrize("body,match", [
@@ -127,3 +128,20 @@ def test_bad_option_value_names_the_option(tmp_path):
                            str(tmp_path / "x.h5")], capture_output=True, text=True, timeout=120)
     assert proc.returncode == 2 and "knee_damping_nms: -1.0 is out of range" in proc.stderr
     assert not (tmp_path / "x.h5").exists()
+
+
+def test_leg_claims_on_synthetic_maps():
+    from mjxsweep.claims import leg_claims
+    lam, delay, freq = np.array([0.0, 0.5, 0.7, 1.0]), np.array([0.0, 25.0, 30.0, 60.0, 70.0]), np.array([100.0, 1000.0])
+    v = np.ones((4, 5, 2, 3), bool)
+    v[0, 2:, 1, :] = False  # λ = 0 fails from 30 ms at 1 kHz
+    assert leg_claims(v, lam, delay, freq) == {"active_fails_from_30ms": True, "hybrid_lands_to_60ms": True}
+    w = v.copy()
+    w[0, 3, 1, 2] = True  # one duty survives 60 ms
+    assert not leg_claims(w, lam, delay, freq)["active_fails_from_30ms"]
+    w = v.copy()
+    w[2, 3, 0, 0] = False  # λ = 0.7 fails at 60 ms, 100 Hz
+    assert not leg_claims(w, lam, delay, freq)["hybrid_lands_to_60ms"]
+    w = v.copy()
+    w[3, 4, 0, 0] = False  # beyond 60 ms does not count
+    assert leg_claims(w, lam, delay, freq)["hybrid_lands_to_60ms"]

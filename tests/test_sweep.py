@@ -119,7 +119,8 @@ def test_dedupe_gives_the_same_metrics_as_simulating_everything(small_config, sm
     assert full.timings["n_simulated"] == small_config.n_configs + 1
     assert small_sweep.timings["n_simulated"] == 20  # 19 distinct + the reference
     for k, v in full.metrics.items():
-        np.testing.assert_allclose(small_sweep.metrics[k], v, rtol=1e-6, atol=1e-7, err_msg=k)
+        # float32 sums over the run (energy, RMS) round differently in programs of another batch size
+        np.testing.assert_allclose(small_sweep.metrics[k], v, rtol=1e-5, atol=1e-7, err_msg=k)
     assert set(full.trajectories) == set(small_sweep.trajectories)
     for f, traj in full.trajectories.items():
         np.testing.assert_allclose(small_sweep.trajectories[f], traj, atol=1e-7)
@@ -149,3 +150,17 @@ def test_program_cache_skips_tracing_on_a_rerun(small_config, tmp_path, monkeypa
     for k, v in first.metrics.items():
         np.testing.assert_array_equal(again.metrics[k], v, err_msg=k)
     assert other.metrics["viable"].shape == first.metrics["viable"].shape
+
+
+def test_more_references_than_kept_trajectories_per_chunk(tmp_path):
+    """A swept model can need thousands of λ = 1 references (one per drop height here); only the first
+    MAX_REF_TRAJ keep a trajectory, and every reference is stored and scores its configurations."""
+    from mjxsweep.storage import read_results
+    from mjxsweep.sweep import MAX_REF_TRAJ, sweep_to_file
+    cfg = make_config({"lam": [0.5, 1.0], "delay_ms": [0.0], "freq_hz": [1000.0], "duty": [1.0], "duration_s": 0.3,
+                       "final_window_s": 0.1, "drop_height_m": [round(0.43 + 0.002 * i, 4) for i in range(70)]})
+    sweep_to_file(cfg, tmp_path / "refs.h5", backend="native", progress=False)
+    data = read_results(tmp_path / "refs.h5")
+    ref = data["reference"]["all"]
+    assert ref["heights"].shape[0] == MAX_REF_TRAJ and ref["metrics"]["final_height_m"].shape == (70,)
+    np.testing.assert_array_equal(data["metrics"]["final_height_m"][:, 1, 0, 0, 0], ref["metrics"]["final_height_m"])
