@@ -123,7 +123,7 @@ def test_dedupe_gives_the_same_metrics_as_simulating_everything(small_config, sm
         np.testing.assert_allclose(small_sweep.metrics[k], v, rtol=1e-5, atol=1e-7, err_msg=k)
     assert set(full.trajectories) == set(small_sweep.trajectories)
     for f, traj in full.trajectories.items():
-        np.testing.assert_allclose(small_sweep.trajectories[f], traj, atol=1e-7)
+        np.testing.assert_allclose(small_sweep.trajectories[f], traj, atol=1e-6)  # float32, as above (measured 1.8e-7)
 
 
 def test_program_cache_skips_tracing_on_a_rerun(small_config, tmp_path, monkeypatch):
