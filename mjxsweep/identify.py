@@ -101,6 +101,14 @@ def _numbers(name: str, raw: Any, allow_nan: bool = False) -> tuple[float, ...]:
     return tuple(out)
 
 
+def _beside(spec_path: Path, name: str) -> str:
+    """A file named in an identification file: absolute, relative to that file, else a shipped model file."""
+    if not name or Path(name).is_absolute():
+        return name
+    near = spec_path.parent / name
+    return str(near.resolve()) if near.exists() else str(model_path(name))
+
+
 def load_spec(path: str | os.PathLike | None = None, *, duration_s: float | None = None,
               models: list[str] | None = None) -> IdentSpec:
     """Read and validate an identification file (default: the shipped one); every value is checked by the config
@@ -112,11 +120,7 @@ def load_spec(path: str | os.PathLike | None = None, *, duration_s: float | None
     for key in data:
         if key not in KEYS:
             raise ConfigError(f"identify: {unknown_key_error(key, list(KEYS))}")
-    cases_path = data.get("cases") or None
-    if cases_path and not Path(cases_path).is_absolute():
-        cases_path = str((path.parent / cases_path).resolve()) if (path.parent / cases_path).exists() \
-            else str(model_path(cases_path))
-    case_file = load_cases(cases_path)
+    case_file = load_cases(_beside(path, data.get("cases") or "") or None)
     base = case_file.config
     raw_opts = data.get("options", {})
     if not isinstance(raw_opts, dict):
@@ -134,9 +138,7 @@ def load_spec(path: str | os.PathLike | None = None, *, duration_s: float | None
     for m in data.get("models", [""]):
         if not isinstance(m, str):
             raise ConfigError(f"models: expected MJCF paths (strings), got {m!r}")
-        if m and not Path(m).is_absolute():
-            m = str((path.parent / m).resolve()) if (path.parent / m).exists() else str(model_path(m))
-        models.append(m)
+        models.append(_beside(path, m))
     max_leg = data.get("max_leg_models", 8)
     if isinstance(max_leg, bool) or not isinstance(max_leg, int) or not 0 <= max_leg <= 1000:
         raise ConfigError(f"max_leg_models: {max_leg!r} is out of range; allowed: 0 .. 1000")
