@@ -100,14 +100,12 @@ def history_bucket(needed: int) -> int:
     return max(128, 1 << (needed - 1).bit_length())
 
 
-OPTION_DEFAULTS = {"active_gain": 1.0, "active_kd_nms": 0.0, "spring_one_way": 0.0, "knee_damping_nms": np.nan,
-                   "floor_friction": np.nan, "floor_restitution": np.nan, "hip_servo_kp": 0.0}
-assert set(OPTION_DEFAULTS) == set(MODEL_AXES)
-
-
 def _option_value(config: SweepConfig, name: str) -> float:
     values = getattr(config, name)
     return float(values[0]) if values else np.nan
+
+
+OPTION_DEFAULTS = {k: _option_value(SweepConfig(), k) for k in MODEL_AXES}  # the config's defaults (NaN: the MJCF's)
 
 
 def points(config: SweepConfig, *, lam, delay_ms, freq_hz, duty, drop_height_m, k_total, **options) -> FlatGrid:
@@ -174,7 +172,7 @@ def run_starts(grid: FlatGrid, lo: int = 0, hi: int | None = None) -> np.ndarray
     hi = grid.size if hi is None else hi
     motor_off = grid.lam[lo:hi] == 1.0
     key = np.concatenate([np.stack([grid.lam[lo:hi]] + [np.where(motor_off, 0, a[lo:hi]) for a in (
-        grid.delay_steps, grid.period_steps, grid.on_steps)]), grid.take(np.arange(lo, hi)).model_key().T])
+        grid.delay_steps, grid.period_steps, grid.on_steps)]), grid.model_key()[lo:hi].T])
     new = np.ones(hi - lo, bool)
     new[1:] = (key[:, 1:] != key[:, :-1]).any(axis=0)
     return lo + np.flatnonzero(new).astype(np.int64)

@@ -226,6 +226,11 @@ def identify(spec: IdentSpec, *, device: str | None = None, backend: str | None 
     return result
 
 
+def _same(a: float, b: float) -> bool:
+    """Equal option values, NaN (the MJCF's value) equal to NaN."""
+    return a == b or (math.isnan(a) and math.isnan(b))
+
+
 def mjcf_value(spec: IdentSpec, name: str) -> float:
     """The value an option left at "mjcf" has in the case file's model, written as the grid writes it (a grid value
     equal to it stands for it), so that today's model is found in a grid that lists its value explicitly."""
@@ -250,10 +255,9 @@ def knee_models(spec: IdentSpec, n_agree: np.ndarray, limit: int) -> list[dict[s
     today = tuple(float(getattr(spec.cases.config, k)[0]) if getattr(spec.cases.config, k) else mjcf_value(spec, k)
                   for k in KNEE_OPTIONS)
     ordered = [today] + [k for k, _ in sorted(counts.items(), key=lambda kv: -kv[1]) if k != today]
-    nan_eq = lambda a, b: all((x == y) or (math.isnan(x) and math.isnan(y)) for x, y in zip(a, b))
     unique = []
     for k in ordered:
-        if not any(nan_eq(k, u) for u in unique):
+        if not any(all(map(_same, k, u)) for u in unique):
             unique.append(k)
     return [dict(zip(KNEE_OPTIONS, k)) for k in unique[:max(1, limit)]]
 
@@ -285,11 +289,10 @@ def _knee_match(spec: IdentSpec, leg: list[dict[str, Any]]) -> np.ndarray:
     opt_shape = tuple(len(spec.options[k]) for k in MODEL_AXES)
     out = np.full(opt_shape, -1, np.int32)
     names = list(MODEL_AXES)
-    same = lambda a, b: a == b or (math.isnan(a) and math.isnan(b))
     for idx in np.ndindex(opt_shape):
         knee = {k: spec.options[k][idx[names.index(k)]] for k in KNEE_OPTIONS}
         for i, entry in enumerate(leg):
-            if all(same(knee[k], entry["knee"][k]) for k in KNEE_OPTIONS):
+            if all(_same(knee[k], entry["knee"][k]) for k in KNEE_OPTIONS):
                 out[idx] = i
                 break
     return out
@@ -362,8 +365,7 @@ def best_combinations(result: dict[str, Any], limit: int = 10, admissible_only: 
     top = n[mask].max()
     idx = np.argwhere((n == top) & mask)
     default = {k: (getattr(spec.cases.config, k) or (math.nan,))[0] for k in MODEL_AXES}
-    dist = lambda row: sum(1 for a, k in enumerate(MODEL_AXES) if not (
-        spec.options[k][row[2 + a]] == default[k] or (math.isnan(default[k]) and math.isnan(spec.options[k][row[2 + a]]))))
+    dist = lambda row: sum(not _same(spec.options[k][row[2 + a]], default[k]) for a, k in enumerate(MODEL_AXES))
     idx = sorted(idx.tolist(), key=dist)[:limit]
     out = []
     for row in idx:

@@ -136,12 +136,9 @@ class NativeBackend:
         """One MjModel per configuration: the shared one, or a copy per distinct set of model options."""
         keys = np.nan_to_num(np.concatenate([opts.knee_damping, opts.floor_friction, opts.floor_restitution,
                                              opts.hip_kp > 0], axis=1), nan=-1.0)
-        made: dict[tuple, mujoco.MjModel] = {}
+        made: dict[tuple, mujoco.MjModel] = {(-1.0, -1.0, -1.0, 0.0): self.model}  # every option the MJCF's
         out = []
         for row, key in enumerate(map(tuple, keys)):
-            if key == (-1.0, -1.0, -1.0, 0.0):
-                out.append(self.model)
-                continue
             if key not in made:
                 made[key] = option_model(self.model, self.spec.layout, float(opts.knee_damping[row, 0]),
                                          float(opts.floor_friction[row, 0]), float(opts.floor_restitution[row, 0]),
