@@ -85,7 +85,7 @@ class OutputLock:
         self.fd = None
 
 
-def _atomic_write(folder: Path, name: str, data: bytes) -> Path:
+def atomic_write(folder: Path, name: str, data: bytes) -> Path:
     """Write `data` to folder/name through a temporary file, flushed and renamed; ENOSPC is a StorageError."""
     tmp = folder / f".{name}.tmp{os.getpid()}"
     try:
@@ -104,14 +104,14 @@ def _atomic_write(folder: Path, name: str, data: bytes) -> Path:
     return folder / name
 
 
-def _npz_bytes(arrays: dict[str, np.ndarray]) -> tuple[bytes, str]:
+def npz_bytes(arrays: dict[str, np.ndarray]) -> tuple[bytes, str]:
     buf = io.BytesIO()
     np.savez(buf, **arrays)
     data = buf.getvalue()
     return data, hashlib.sha256(data).hexdigest()[:16]
 
 
-def _load_checked(path: Path, sha: str) -> dict[str, np.ndarray] | None:
+def load_checked(path: Path, sha: str) -> dict[str, np.ndarray] | None:
     """The arrays of a stored file, or None when its bytes do not match the hash in its name."""
     data = path.read_bytes()
     if hashlib.sha256(data).hexdigest()[:16] != sha:
@@ -168,7 +168,7 @@ class ChunkStore:
         fresh = self.dir.with_name(f".{self.dir.name}.new{os.getpid()}")  # the folder appears whole, with its meta
         shutil.rmtree(fresh, ignore_errors=True)
         fresh.mkdir(parents=True)
-        _atomic_write(fresh, META, json.dumps(meta).encode())
+        atomic_write(fresh, META, json.dumps(meta).encode())
         os.rename(fresh, self.dir)
         self.meta = meta
 
@@ -191,7 +191,7 @@ class ChunkStore:
         """The stored chunks that pass their checksum: (start, stop, arrays); damaged ones are set aside."""
         out = []
         for start, stop, path, sha in self._files()[0]:
-            arrays = _load_checked(path, sha)
+            arrays = load_checked(path, sha)
             if arrays is None:
                 self._set_aside(path)
             else:
@@ -210,7 +210,7 @@ class ChunkStore:
     def reference(self) -> dict[str, Any] | None:
         """The λ = 1 pre-pass: {"metrics": name -> (n_refs,), "heights": (n_refs, T)}, or None."""
         for path, sha in self._files()[1]:
-            arrays = _load_checked(path, sha)
+            arrays = load_checked(path, sha)
             if arrays is None:
                 self._set_aside(path)
                 continue
@@ -221,9 +221,9 @@ class ChunkStore:
     # ------------------------------------------------------------------------------------------- writing
 
     def write_references(self, metrics: dict[str, np.ndarray], heights: np.ndarray) -> None:
-        data, sha = _npz_bytes({**{k: np.asarray(v) for k, v in metrics.items()},
+        data, sha = npz_bytes({**{k: np.asarray(v) for k, v in metrics.items()},
                                 "__heights__": np.asarray(heights, np.float32)})
-        _atomic_write(self.dir, f"reference.{sha}.npz", data)
+        atomic_write(self.dir, f"reference.{sha}.npz", data)
 
     def write_chunk(self, start: int, stop: int, metrics: dict[str, np.ndarray], trajectories: dict[int, np.ndarray]
                     ) -> None:
@@ -231,9 +231,9 @@ class ChunkStore:
         idx = np.array(sorted(trajectories), np.int64)
         traj = np.stack([np.asarray(trajectories[i], np.float32) for i in idx]) if idx.size else np.zeros((0, 0),
                                                                                                         np.float32)
-        data, sha = _npz_bytes({**{f"m_{k}": np.asarray(v) for k, v in metrics.items()}, "traj_index": idx,
+        data, sha = npz_bytes({**{f"m_{k}": np.asarray(v) for k, v in metrics.items()}, "traj_index": idx,
                                 "traj": traj})
-        _atomic_write(self.dir, f"chunk-{start:012d}-{stop:012d}.{sha}.npz", data)
+        atomic_write(self.dir, f"chunk-{start:012d}-{stop:012d}.{sha}.npz", data)
 
     def read_all(self) -> tuple[dict[str, np.ndarray], dict[int, np.ndarray]]:
         """Flat (n_configs,) metric arrays (uncomputed rows zero) and every kept trajectory."""

@@ -163,7 +163,7 @@ def cmd_identify(args: argparse.Namespace) -> int:
           f"{spec.n_combinations * len(spec.cases.cases)} drops of {spec.duration_s:g} s", flush=True)
     _setup_jax(args.device)
     result = run_identification(spec, args.out, device=args.device, backend=args.backend, progress=not args.json,
-                                force=args.force, map_axes=map_axes, leg=not args.no_leg)
+                                force=args.force, resume=args.resume, map_axes=map_axes, leg=not args.no_leg)
     if args.json:
         s = summary(result)
         print(json.dumps({"path": result["path"], "figure": result["figure"], "timings": result["timings"],
@@ -327,7 +327,10 @@ def build_parser() -> argparse.ArgumentParser:
                    "most)")
     p.add_argument("--no-leg", action="store_true", help="skip the single-leg admissibility check")
     p.add_argument("--json", action="store_true", help="print a JSON summary instead of the report")
-    p.add_argument("--force", action="store_true", help="overwrite an existing output file")
+    p.add_argument("--force", action="store_true", help="overwrite an existing output file and discard the blocks of an "
+                   "interrupted identification")
+    p.add_argument("--resume", action="store_true", help="continue an interrupted identification: reuse the finished "
+                   "blocks (model file x criterion) kept in OUT.partial/")
     p.add_argument("--device", choices=("cpu", "gpu"), help="JAX device (default: the GPU when JAX sees one)")
     p.add_argument("--backend", choices=("auto", "mjx", "native"), default="auto", help="simulator (as for sweep)")
     p.set_defaults(func=cmd_identify)

@@ -3,8 +3,11 @@
 must be reproduced by that model and by no combination with another damping."""
 
 import json
+import os
+import signal
 import subprocess
 import sys
+import time
 
 import h5py
 import numpy as np
@@ -145,3 +148,39 @@ def test_leg_claims_on_synthetic_maps():
     w = v.copy()
     w[3, 4, 0, 0] = False  # beyond 60 ms does not count
     assert leg_claims(w, lam, delay, freq)["hybrid_lands_to_60ms"]
+
+
+def test_a_killed_identification_resumes_from_its_finished_blocks(tmp_path):
+    """SIGKILL from outside as soon as the first block (model × criterion) is on disk; --resume reuses it, computes
+    the other, and gives the verdicts of an uninterrupted run; a second process on the same output is refused."""
+    spec_path = write_spec(tmp_path, [True, False, True, False, True, False],
+                           criteria='["leg", "quadruped"]', drop_3_6_m="[1.0]")
+    spec_path.write_text(spec_path.read_text().replace("knee_damping_nms = [0.0, 0.05, 0.15]",
+                                                       "knee_damping_nms = [0.05]"))
+    out = tmp_path / "killed.h5"
+    cmd = [sys.executable, "-m", "mjxsweep", "identify", "--spec", str(spec_path), "--out", str(out), "--no-leg",
+           "--backend", "native", "--json"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    parts = tmp_path / "killed.h5.partial"
+    deadline = time.monotonic() + 300
+    while proc.poll() is None and time.monotonic() < deadline:
+        if parts.is_dir() and any(p.name.startswith("block-0-0.") for p in parts.iterdir()):
+            os.kill(proc.pid, signal.SIGSTOP)  # held, with its lock, while a second process tries the same output
+            break
+        time.sleep(0.01)
+    assert proc.poll() is None, "identify finished before it could be killed"
+    second = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+    os.kill(proc.pid, signal.SIGKILL)
+    assert proc.wait(timeout=60) == -signal.SIGKILL
+    assert second.returncode != 0 and "being written by another mjxsweep" in second.stderr, second.stderr
+    assert not out.exists()
+    done = subprocess.run(cmd + ["--resume"], capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    report = json.loads(done.stdout.strip().splitlines()[-1])
+    assert report["timings"]["reused_blocks"] == 1
+    assert not parts.exists() and out.exists()
+    whole = run_identification(load_spec(spec_path), tmp_path / "whole.h5", backend="native", progress=False,
+                               leg=False)
+    with h5py.File(out) as fh:
+        np.testing.assert_array_equal(fh["viable"][...], whole["viable"].astype(np.int8))
+        np.testing.assert_array_equal(fh["n_agree"][...], whole["n_agree"])
