@@ -11,6 +11,9 @@ Three views of its stability, from the idealised to the one the simulation actua
 * `spectral_radius`: the sampled-data loop with the simulation's controller timing (sampling at f, delay, duty-cycled
   motor window, all rounded to whole physics steps), exact for a linear plant.
 
+`delay_lower_bound` gives B / K_a: for no inertia and no gravity stiffness does a shorter delay destabilise the
+continuous loop (one stable without delay).
+
 Pure NumPy/SciPy; nothing here imports JAX or MuJoCo, so it serves as an independent reference for the simulation.
 Units: seconds, rad, N·m/rad (stiffness), N·m·s/rad (damping), kg·m² (inertia), Hz.
 """
@@ -254,6 +257,22 @@ def pade_critical_delay(inertia, damping, k_passive, k_active, mgl, order=3) -> 
     """
     order = _check_order(order)
     return _delay_margin(inertia, damping, k_passive, k_active, mgl, lambda psi: _allpass_phase_inverse(psi, order))
+
+
+def delay_lower_bound(params: PendulumParams, lam: float) -> float:
+    """B / K_a (s), K_a = (1 − λ) K_total: a lower bound on `critical_delay` for every inertia and mgl.
+
+    At a crossing s = jω (ω > 0) the imaginary part of the characteristic equation gives K_a sin(ωτ) = Bω. For
+    K_a > 0 the crossing has sin(ωτ) > 0, and x >= sin x for every x >= 0 (not only on (0, π]), so ωτ >= Bω/K_a,
+    i.e. τ >= B/K_a, for the first crossing and any later one. s = 0 is no crossing of a loop stable at τ = 0 (it
+    needs K_p + mgl + K_a = 0), so the margin of such a loop exceeds the bound (strictly when B > 0). The bound is
+    approached by slow crossings (ωτ → 0: large inertia, K_p + mgl + K_a small). The Padé margin, never below
+    the exact one, obeys it too. Returns math.inf at λ = 1 (no active spring, no delay can destabilise).
+    """
+    if not isinstance(params, PendulumParams):
+        raise ConfigError(f"params: expected a PendulumParams, got {type(params).__name__}")
+    _, k_active = params.gains(lam)
+    return math.inf if k_active == 0.0 else params.damping / k_active
 
 
 # --------------------------------------------------------------------------------------------- sampled-data loop

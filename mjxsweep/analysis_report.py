@@ -35,7 +35,8 @@ def scalar_report(params: an.PendulumParams, lam: float, delay_s: float, freq_hz
     """Plain-Python numbers for one configuration (for a CLI `--json`).
 
     Keys: lam, delay_s, freq_hz, duty, k_passive, k_active (Nm/rad); critical_delay_s (exact) and
-    pade_critical_delay_s (Padé-`order`), math.inf when stable for every delay; dominant_pole_real/imag (1/s,
+    pade_critical_delay_s (Padé-`order`), math.inf when stable for every delay; delay_lower_bound_s = B/K_a
+    (math.inf at λ = 1); dominant_pole_real/imag (1/s,
     Padé model at delay_s); spectral_radius (sampled loop, < 1 stable) and growth_rate_per_s = f·ln ρ (1/s);
     stable_continuous, stable_pade, stable_sampled (bools). Note json.dumps writes math.inf as `Infinity` (pass allow_nan=False to forbid it).
     """
@@ -49,6 +50,7 @@ def scalar_report(params: an.PendulumParams, lam: float, delay_s: float, freq_hz
         "lam": float(lam), "delay_s": float(delay_s), "freq_hz": float(freq_hz), "duty": float(duty),
         "k_passive": float(k_passive), "k_active": float(k_active),
         "critical_delay_s": float(crit), "pade_critical_delay_s": float(crit_pade),
+        "delay_lower_bound_s": float(an.delay_lower_bound(params, lam)),
         "dominant_pole_real": float(pole.real), "dominant_pole_imag": float(abs(pole.imag)),
         "spectral_radius": float(rho), "growth_rate_per_s": float(freq_hz * np.log(rho)) if rho > 0 else -math.inf,
         "stable_continuous": bool(delay_s < crit), "stable_pade": bool(pole.real < 0), "stable_sampled": bool(rho < 1),
@@ -99,6 +101,11 @@ def _plant(params: an.PendulumParams, lam: float) -> tuple[float, float, float, 
     return params.inertia, params.damping, k_passive, k_active, params.mgl
 
 
+def _params_label(params: an.PendulumParams) -> str:
+    return (f"I = {params.inertia:.4g} kg·m², B = {params.damping:.4g} Nms/rad, K_total = {params.k_total:.5g} Nm/rad, "
+            f"mgl = {params.mgl:.4g} Nm/rad")
+
+
 def _fig_poles(path: Path, params: an.PendulumParams) -> None:
     """Padé-3 pole map over delays 0..60 ms: λ = 0 (×) and λ = 0.7 (○), coloured by delay; full view and zoom."""
     delays = np.linspace(0.0, 0.06, 25)
@@ -124,6 +131,7 @@ def _fig_poles(path: Path, params: an.PendulumParams) -> None:
     axes[1].set_ylim(0.0, 1.2 * np.abs(dominant.imag).max() + 1.0)
     axes[0].set_title("Padé-3 poles, delay 0–60 ms: × λ=0, ○ λ=0.7")
     axes[1].set_title("zoom: dominant poles (upper half)")
+    fig.suptitle(_params_label(params), fontsize=9)
     for ax in axes:
         ax.axvline(0.0, color="k", lw=0.8)
         ax.axhline(0.0, color="0.7", lw=0.5)
@@ -157,23 +165,30 @@ def _fig_step(path: Path, params: an.PendulumParams, delays=(0.0, 0.02, 0.04, 0.
 
 
 def _fig_critical(path: Path, params: an.PendulumParams, grid_delay_max_s: float) -> None:
-    """Exact and Padé-3 delay margins vs λ (ms); λ where the loop is stable for every delay is marked."""
+    """Exact and Padé-3 delay margins vs λ (ms), with the lower bound B/K_a; λ where the loop is stable for every
+    delay is marked."""
     lam = np.linspace(0.0, 1.0, 201)
     exact = np.array([an.critical_delay(*_plant(params, x)) for x in lam])
     pade = np.array([an.pade_critical_delay(*_plant(params, x)) for x in lam])
+    bound = np.array([an.delay_lower_bound(params, x) for x in lam])
     fig, ax = plt.subplots(figsize=(6.5, 4.2))
     ax.plot(lam, 1e3 * exact, "k-", lw=1.6, label="exact (crossing frequency)")
     ax.plot(lam, 1e3 * pade, "C1--", lw=1.4, label="Padé-3 model")
+    ax.plot(lam, np.where(np.isfinite(bound), 1e3 * bound, np.nan), "C3:", lw=1.4,
+            label="lower bound B/K_a (any I, mgl)")
     ax.axhspan(0.0, 1e3 * grid_delay_max_s, color="C0", alpha=0.1, label="delays of the grid")
     always = ~np.isfinite(exact)
     if always.any():
         ax.axvspan(lam[always].min(), 1.0, color="C2", alpha=0.12, label="stable for every delay (exact)")
     finite = np.concatenate([exact[np.isfinite(exact)], pade[np.isfinite(pade)]])
-    top = 1e3 * max(finite.max() if finite.size else 0.0, grid_delay_max_s)
+    # The margin soars at the edge of the always-stable range; cap the axis so the small-λ margins stay legible.
+    cap = max(3.0 * grid_delay_max_s, 2.0 * exact[0] if np.isfinite(exact[0]) else 0.0)
+    top = 1e3 * max(min(finite.max(), cap) if finite.size else 0.0, grid_delay_max_s)
     ax.set_ylim(0.0, 1.15 * top + 1.0)
     ax.set_xlim(0.0, 1.0)
     ax.set_xlabel("λ (passive fraction)")
     ax.set_ylabel("critical delay (ms)")
+    ax.set_title(_params_label(params), fontsize=7)
     ax.legend(fontsize=8)
     ax.grid(alpha=0.3)
     fig.tight_layout()
@@ -232,8 +247,8 @@ def run_analysis(out_dir, params: an.PendulumParams | None = None, lam=None, del
 
     Defaults: PendulumParams.paper() and the paper's grid (21 λ × 15 delays 0..70 ms × 5 freqs × 3 duty).
     Returns {"h5", "poles_png", "step_png", "critical_delay_png", "sampled_map_png"} (str paths) and scalars:
-    critical_delay_s / pade_critical_delay_s at λ = 0 and 0.7 (keys "..._lam0", "..._lam0.7", inf = never
-    unstable), n_cells, n_stable, max_spectral_radius, max_growth_rate_per_s, elapsed_s.
+    critical_delay_s / pade_critical_delay_s / delay_lower_bound_s at λ = 0 and 0.7 (keys "..._lam0",
+    "..._lam0.7", inf = never unstable), n_cells, n_stable, max_spectral_radius, max_growth_rate_per_s, elapsed_s.
     """
     t0 = time.perf_counter()
     out = Path(out_dir)
@@ -261,6 +276,7 @@ def run_analysis(out_dir, params: an.PendulumParams | None = None, lam=None, del
         plant = _plant(params, lam_fig)
         report[f"critical_delay_s_lam{lam_fig:g}"] = an.critical_delay(*plant)
         report[f"pade_critical_delay_s_lam{lam_fig:g}"] = an.pade_critical_delay(*plant)
+        report[f"delay_lower_bound_s_lam{lam_fig:g}"] = an.delay_lower_bound(params, lam_fig)
     report["n_cells"] = int(result["stable"].size)
     report["n_stable"] = int(result["stable"].sum())
     report["max_spectral_radius"] = float(result["spectral_radius"].max())

@@ -18,6 +18,7 @@ the same output is refused at once with the first one's process id.
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import errno
 import fcntl
 import hashlib
@@ -27,13 +28,13 @@ import os
 import re
 import shutil
 from pathlib import Path
-from typing import Any
+from typing import Any, Iterator
 
 import numpy as np
 
 from .config import SweepConfig
-from .grid import shard_range
-from .robots import Robot
+from .grid import FlatGrid, shard_range
+from .robots import Robot, get_robot
 from .storage import StorageError, config_digest, now, versions, write_results, write_shard_file
 
 META = "meta.json"
@@ -267,3 +268,72 @@ class ChunkStore:
     def close(self) -> None:
         """Release the output (the partial folder stays for --resume)."""
         self.lock.release()
+
+
+# ------------------------------------------------------------------------------------------------ batch jobs
+
+BATCH = re.compile(r"^([a-z]+(?:-\d+)*)\.([0-9a-f]{16})\.([0-9a-f]{16})\.npz$")  # label, key, sha
+
+
+def batch_key(config: SweepConfig, grid: FlatGrid, backend: str) -> str:
+    """What decides a batch's results: the config (its model file by content, not by path), every row of `grid`,
+    the backend and the package versions."""
+    d = config.to_dict()
+    d.pop("chunk"), d.pop("max_configs")
+    d["model"] = hashlib.sha256(get_robot(config.robot).mjcf_path(config.model or None).read_bytes()).hexdigest()
+    h = hashlib.sha256(json.dumps({"config": d, "backend": backend, "versions": versions()}, sort_keys=True).encode())
+    for f in dataclasses.fields(grid):
+        if f.name != "options":
+            h.update(f.name.encode() + np.ascontiguousarray(getattr(grid, f.name)).tobytes())
+    for k in sorted(grid.options):
+        h.update(k.encode() + np.ascontiguousarray(grid.options[k]).tobytes())
+    return h.hexdigest()[:16]
+
+
+class BatchStore:
+    """The finished batches of a job of several engine batches (identify's blocks, boundary's rounds) in
+    OUT.partial/: each is stored whole as it finishes (`label.key.sha.npz`) and found again by its label and the key
+    of what it simulated, so a rerun after a kill redoes only the batch that was in flight."""
+
+    def __init__(self, folder: Path):
+        self.dir = Path(folder)
+        self.reused = 0
+
+    def get(self, label: str, key: str) -> dict[str, np.ndarray] | None:
+        for p in sorted(self.dir.iterdir()):
+            m = BATCH.match(p.name)
+            if m and (m.group(1), m.group(2)) == (label, key):
+                arrays = load_checked(p, m.group(3))
+                if arrays is not None:
+                    self.reused += 1
+                    return arrays
+                p.rename(p.with_name(p.name + ".damaged"))
+        return None
+
+    def put(self, label: str, key: str, arrays: dict[str, np.ndarray]) -> None:
+        data, sha = npz_bytes(arrays)
+        atomic_write(self.dir, f"{label}.{key}.{sha}.npz", data)
+
+
+@contextlib.contextmanager
+def batch_job(out: Path, *, resume: bool, force: bool, what: str) -> Iterator[BatchStore]:
+    """Hold OUT.lock and open OUT.partial/ for a batch job (`what` names it in errors): with `resume` its stored
+    batches are offered, else an existing one is refused unless `force` discards it. The folder is removed when the
+    block exits normally (after the caller wrote OUT), and kept for --resume when it raises."""
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    lock = OutputLock(out)
+    try:
+        folder = partial_dir(out)
+        if folder.is_file() or (folder.exists() and not resume):
+            if not force:
+                raise StorageError(f"out: {folder} holds an interrupted {what}; pass --resume to continue it or "
+                                   "--force to start over")
+            shutil.rmtree(folder) if folder.is_dir() else folder.unlink()
+        elif resume and not folder.is_dir():
+            raise StorageError(f"resume: no partial results {folder} to resume from")
+        folder.mkdir(exist_ok=True)
+        yield BatchStore(folder)
+        shutil.rmtree(folder)
+    finally:
+        lock.release()

@@ -13,13 +13,10 @@ single-leg claims on the paper grid (admissibility).
 from __future__ import annotations
 
 import dataclasses
-import hashlib
 import itertools
 import json
 import math
 import os
-import re
-import shutil
 import time
 from pathlib import Path
 from typing import Any
@@ -34,10 +31,10 @@ from .config import MODEL_AXES, ConfigError, SweepConfig, read_toml, unknown_key
 from .grid import flat_grid, points
 from .metrics import STATUS_TABLE
 from .backends import check_release, pick_devices, resolve_backend
-from .chunkstore import OutputLock, atomic_write, load_checked, npz_bytes, partial_dir
+from .chunkstore import BatchStore, batch_job, batch_key
 from .robots import get_robot, robot_config
 from .robots.base import model_path
-from .storage import StorageError, check_writable, now, versions, write_gridded
+from .storage import check_writable, now, write_gridded
 from .sweep import run_sweep
 
 FORMAT = "mjxsweep.quadruped_identification/1"
@@ -56,7 +53,6 @@ OR_MJCF = ' or "mjcf" (the MJCF\'s value)'
 KEYS = ("cases", "duration_s", "criteria", "drop_3_6_m", "models", "max_leg_models", "leg_grid", "options")
 LEG_GRID_KEYS = ("lam", "delay_ms", "freq_hz", "duty", "duration_s")
 BLOCK_METRICS = {"viable": bool, "status": np.int8, "settling_time_s": np.float32, "final_height_m": np.float32}
-BLOCK = re.compile(r"^block-(\d+)-(\d+)\.([0-9a-f]{16})\.([0-9a-f]{16})\.npz$")  # model, criterion, key, sha
 
 
 @dataclasses.dataclass(frozen=True)
@@ -197,36 +193,12 @@ def combination_columns(spec: IdentSpec) -> dict[str, np.ndarray]:
     return cols
 
 
-def block_key(cfg: SweepConfig, cols: dict[str, np.ndarray], backend: str) -> str:
-    """What decides one block's results: the config (its model file by content, not by path), every row's inputs,
-    the backend and the package versions. A stored block is reused only under the same key."""
-    d = cfg.to_dict()
-    d.pop("chunk"), d.pop("max_configs")
-    d["model"] = hashlib.sha256(get_robot(cfg.robot).mjcf_path(cfg.model or None).read_bytes()).hexdigest()
-    h = hashlib.sha256(json.dumps({"config": d, "backend": backend, "versions": versions()}, sort_keys=True).encode())
-    for k in sorted(cols):
-        h.update(k.encode() + np.ascontiguousarray(cols[k], np.float64).tobytes())
-    return h.hexdigest()[:16]
-
-
-def stored_block(parts: Path, i: int, j: int, key: str) -> dict[str, np.ndarray] | None:
-    """Block (model i, criterion j) from `parts` if one with this key is stored whole (its checksum holds)."""
-    for p in sorted(parts.iterdir()):
-        m = BLOCK.match(p.name)
-        if m and (int(m.group(1)), int(m.group(2)), m.group(3)) == (i, j, key):
-            arrays = load_checked(p, m.group(4))
-            if arrays is not None:
-                return arrays
-            p.rename(p.with_name(p.name + ".damaged"))
-    return None
-
-
 def identify(spec: IdentSpec, *, device: str | None = None, backend: str | None = None, progress: bool = True,
-             leg: bool = True, parts: Path | None = None) -> dict[str, Any]:
+             leg: bool = True, store: BatchStore | None = None) -> dict[str, Any]:
     """Simulate every combination × case; score against the paper; check the best knee models on the leg.
 
-    parts: a folder that keeps each finished block (one model file × criterion) as it completes, written whole or
-    not at all, and supplies the blocks already there (same key): a killed identification loses at most one block.
+    store: keeps each finished block (one model file × criterion) as it completes and supplies the blocks already
+    there, so a killed identification loses at most the block in flight.
     """
     shape = spec.shape
     arrays = {k: np.zeros(shape, t) for k, t in BLOCK_METRICS.items()}
@@ -237,19 +209,18 @@ def identify(spec: IdentSpec, *, device: str | None = None, backend: str | None 
     for i, model in enumerate(spec.models):
         for j, crit in enumerate(spec.criteria):
             cfg = quad_config(spec, model, crit)
-            key = block_key(cfg, cols, resolved) if parts is not None else ""
-            block = stored_block(parts, i, j, key) if parts is not None else None
+            grid = points(cfg, **cols)
+            label, key = f"block-{i}-{j}", batch_key(cfg, grid, resolved)
+            block = store.get(label, key) if store is not None else None
             if block is not None:
                 timings["reused_blocks"] += 1
             else:
-                res = run_sweep(cfg, device=device, backend=backend, progress=progress, dedupe=True,
-                                grid=points(cfg, **cols))
+                res = run_sweep(cfg, device=device, backend=backend, progress=progress, dedupe=True, grid=grid)
                 block = {k: np.asarray(res.metrics[k]).reshape(shape[2:]).astype(t) for k, t in BLOCK_METRICS.items()}
                 block |= {k: np.float64(res.timings.get(k, 0.0)) for k in ("compile_s", "run_s")}
                 block["device"] = np.array(res.device)
-                if parts is not None:
-                    data, sha = npz_bytes(block)
-                    atomic_write(parts, f"block-{i}-{j}.{key}.{sha}.npz", data)
+                if store is not None:
+                    store.put(label, key, block)
             for k in ("compile_s", "run_s"):
                 timings[k] += float(block[k])
             devices.append(str(block["device"]))
@@ -583,26 +554,12 @@ def run_identification(spec: IdentSpec | str | os.PathLike | None = None,
     spec = spec if isinstance(spec, IdentSpec) else load_spec(spec)
     out = Path(out_path)
     check_writable(out, force=force)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    lock = OutputLock(out)
-    try:
-        parts = partial_dir(out)
-        if parts.exists() and not resume:
-            if not force:
-                raise StorageError(f"out: {parts} holds an interrupted identification; pass --resume to continue it "
-                                   "or --force to start over")
-            shutil.rmtree(parts)
-        elif resume and not parts.is_dir():
-            raise StorageError(f"resume: no partial results {parts} to resume from")
-        parts.mkdir(exist_ok=True)
+    with batch_job(out, resume=resume, force=force, what="identification") as store:
         started = now()
-        result = identify(spec, device=device, backend=backend, progress=progress, leg=leg, parts=parts)
+        result = identify(spec, device=device, backend=backend, progress=progress, leg=leg, store=store)
         result["path"] = str(write_identification(out, result, {"start_time": started}))
         result["figure"] = str(plot_agreement(result, out.with_suffix(".png"), map_axes))
         if result["leg"]:
             result["leg_figure"] = str(plot_leg_maps(result, out.with_name(out.stem + "_leg.png")))
-        shutil.rmtree(parts)
-    finally:
-        lock.release()
     result["report"] = format_report(result)
     return result

@@ -198,6 +198,48 @@ def test_pade_critical_delay_matches_pole_scan(case):
     assert result["pade_critical_delay_s"][0] == pytest.approx(hi, rel=1e-7)
 
 
+# The leg's own linearisation (mjxsweep.link.leg_pendulum of the default config, rounded): docs/analysis.md.
+LEG_MUJOCO = an.PendulumParams(inertia=1.095e-3, damping=0.0525, k_total=1.6717, mgl=-0.406)
+
+
+@pytest.mark.parametrize("params", [PAPER, LEG_MUJOCO], ids=["paper", "leg_mujoco"])
+def test_critical_delay_is_at_least_b_over_k_active(params):
+    """τ_c >= B/K_a for every inertia and mgl (K_a sin ωτ = Bω at a crossing, and x >= sin x for x >= 0), and the
+    bound is sharp: slow crossings (large I, K_p + mgl + K_a small) come within 1 % of it, so a bound off by any
+    factor beyond 1 % either way fails here."""
+    ratios = []
+    cases = [(params.inertia, params.mgl)] + [(i, g) for i in np.geomspace(1e-4, 10.0, 6)
+                                              for g in (-1.0, -0.4, 0.0, 0.785, 2.0)]
+    for lam in (0.0, 0.2, 0.5, 0.8, 0.95):
+        bound = an.delay_lower_bound(params, lam)
+        assert bound == pytest.approx(params.damping / ((1.0 - lam) * params.k_total), rel=1e-12)
+        for inertia, mgl in cases:
+            case = (inertia, params.damping, *params.gains(lam), mgl)
+            exact = an.critical_delay(*case)
+            if exact == 0.0:  # unstable without delay: no margin to bound
+                continue
+            assert exact >= bound, (lam, inertia, mgl, exact, bound)
+            assert an.pade_critical_delay(*case) >= bound, (lam, inertia, mgl)
+            if math.isfinite(exact):
+                ratios.append(exact / bound)
+    assert len(ratios) >= 40
+    assert 1.0 <= min(ratios) < 1.01, min(ratios)
+    assert an.delay_lower_bound(params, 1.0) == math.inf
+
+
+def test_paper_damping_excludes_short_critical_delays():
+    """With the paper's B and K_total no inertia or mgl puts the λ = 0 margin near the 20 ms of its Fig. 2."""
+    assert an.delay_lower_bound(PAPER, 0.0) == pytest.approx(0.14 / 1.15)
+    assert an.delay_lower_bound(PAPER, 0.0) > 0.121
+    for length in (0.05, 0.1, 0.16, 0.3, 1.0):
+        assert an.critical_delay(*plant(an.PendulumParams.paper(length), 0.0)) >= 0.122
+    assert an.critical_delay(*plant(PAPER, 0.0)) == pytest.approx(0.18366, abs=1e-5)
+    # The leg's own linearisation has the short margin the paper describes.
+    assert an.critical_delay(*plant(LEG_MUJOCO, 0.0)) == pytest.approx(0.03586, abs=1e-5)
+    assert an.critical_delay(*plant(LEG_MUJOCO, 0.62)) < math.inf
+    assert an.critical_delay(*plant(LEG_MUJOCO, 0.625)) == math.inf
+
+
 # ---------------------------------------------------------------------------------------------- sampled-data loop
 
 
@@ -356,6 +398,7 @@ def test_leg_linearisation_vs_finite_differences():
     (lambda: an.step_response(0.01, 0.1, 1.0, 1.0, 0.0, 0.01, t_end=-1.0), "t_end"),
     (lambda: an.leg_linearisation(0.6, 0.16, 0.0), "q_eq"),
     (lambda: an.PendulumParams(0.0, 0.1, 1.0, 0.0), "inertia"),
+    (lambda: an.delay_lower_bound(PAPER, 1.5), "lam"),
 ])
 def test_validation_errors_name_the_argument(call, name):
     with pytest.raises(ValueError, match=rf"^{name}: .*allowed"):
@@ -384,11 +427,13 @@ def test_run_analysis_tiny_grid(tmp_path):
             assert fh.read(8) == b"\x89PNG\r\n\x1a\n"
     assert out["n_cells"] == 16 and 0 < out["n_stable"] < 16
     assert out["critical_delay_s_lam0"] == pytest.approx(an.critical_delay(*plant(LEG, 0.0)))
+    assert out["delay_lower_bound_s_lam0.7"] == pytest.approx(LEG.damping / (0.3 * LEG.k_total))
 
 
 def test_scalar_report_is_plain():
     r = rep.scalar_report(PAPER, 0.0, 0.05, 100.0, 0.5)
     assert all(type(v) in (float, bool) for v in r.values())
     assert r["critical_delay_s"] == pytest.approx(an.critical_delay(*plant(PAPER, 0.0)))
+    assert r["delay_lower_bound_s"] == pytest.approx(0.14 / 1.15)
     assert r["stable_continuous"] and r["stable_pade"] and r["stable_sampled"]
     json.dumps(r)

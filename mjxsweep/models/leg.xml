@@ -1,6 +1,7 @@
 <!-- Solo-derived 2-DoF hybrid-compliant leg on a vertical rail (single-leg drop test).
-     Masses and inertias of the links follow the open Solo descriptions (example-robot-data solo.urdf);
-     the rest of the 0.6 kg sits at the hip, as in the paper. Knee torques (spring + delayed motor)
+     Masses and inertias of the links follow the open Solo descriptions (example-robot-data solo.urdf):
+     0.1861 kg in the thigh (0.1485), shank (0.0307) and foot (0.0069); the rest of the 0.6 kg total,
+     0.4139 kg, sits in the body at the hip. Knee torques (spring + delayed motor)
      are applied by mjxsweep through qfrc_applied; the model itself has no actuators. -->
 <mujoco model="solo_leg">
   <compiler angle="radian" autolimits="true"/>
