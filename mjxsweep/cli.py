@@ -17,6 +17,9 @@ import numpy as np
 from . import analysis as an
 from .analysis_report import run_analysis, scalar_report
 from .bench import format_table, run_bench
+from .boundary import dry_run as boundary_dry_run, format_summary as boundary_summary, is_boundary_file, make_search, \
+    run_boundary
+from .boundary_plots import plot_boundary_file
 from .calibration import calibrate_rest_angle
 from .chunkstore import partial_dir
 from .cases import format_case_table, load_cases, run_cases
@@ -140,6 +143,26 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_boundary(args: argparse.Namespace) -> int:
+    config = _config_from_args(args)
+    search = make_search(config, along=args.along, tol=args.tol, prescan=args.prescan)  # before anything compiles
+    args.out = args.out or f"outputs/{config.robot}_boundary.h5"
+    flat_grid(search.columns)  # rounding warnings (delays, periods) now
+    if not args.dry_run:
+        check_writable(Path(args.out), force=args.force or args.resume)
+    _setup_jax(args.device)
+    if args.dry_run:
+        print(boundary_dry_run(search, device=args.device, backend=args.backend))
+        return 0
+    result = run_boundary(search, args.out, device=args.device, backend=args.backend, progress=not args.quiet,
+                          force=args.force, resume=args.resume)
+    print(boundary_summary(result))
+    if not args.no_plots:
+        for p in plot_boundary_file(result["path"]):
+            print(f"figure      {p}")
+    return 0
+
+
 def cmd_quadruped(args: argparse.Namespace) -> int:
     check_writable(Path(args.out), force=args.force)
     case_file = load_cases(args.cases)  # validated before anything compiles
@@ -196,6 +219,12 @@ def cmd_merge(args: argparse.Namespace) -> int:
 
 
 def cmd_plot(args: argparse.Namespace) -> int:
+    if is_boundary_file(args.file):
+        for p in plot_boundary_file(args.file, args.out_dir, over=args.over, overlay=not args.no_overlay):
+            print(p)
+        return 0
+    if args.over:
+        raise ConfigError("over: only a boundary file is drawn over a sweep's maps")
     for p in plot_file(args.file, args.out_dir, overlay=not args.no_overlay):
         print(p)
     if not args.no_overlay:
@@ -305,6 +334,23 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--n-devices", type=int, metavar="N", help="shard each chunk over the first N devices of the "
                    "platform (default: all visible)")
     p.set_defaults(func=cmd_sweep)
+    p = sub.add_parser("boundary", help="find the stability boundary per column: the smallest λ from which the robot "
+                       "lands (or the largest delay up to which it lands), by pre-scan and batched bisection",
+                       formatter_class=_Help)
+    _add_sweep_args(p)
+    p.add_argument("--along", choices=("lam", "delay"), default="lam", help="the axis searched; its config values "
+                   "give the range (their min .. max), the other axes the columns")
+    p.add_argument("--tol", type=float, default=None, help="bracket width at which bisection stops: λ (default "
+                   "0.001), or ms for --along delay (default and minimum: one physics step)")
+    p.add_argument("--prescan", type=int, default=11, help="evenly spaced values per column before bisection; a "
+                   "pre-scan cannot see an island narrower than its step (docs)")
+    p.add_argument("--out", default=None, help="HDF5 output path (default outputs/ROBOT_boundary.h5)")
+    for flag, text in (("--resume", "continue an interrupted search from the batches stored in OUT.partial/"),
+                       ("--force", "overwrite an existing output file and discard an interrupted search"),
+                       ("--no-plots", "skip the figures"), ("--quiet", "no progress bar"),
+                       ("--dry-run", "print the number of simulations and a time estimate; run nothing")):
+        p.add_argument(flag, action="store_true", help=text)
+    p.set_defaults(func=cmd_boundary)
     p = sub.add_parser("quadruped", help="the paper's seven quadruped drop cases (verdicts vs the paper, figures, "
                        "snapshots)", formatter_class=_Help)
     p.add_argument("--cases", metavar="FILE", help="case file (TOML; default: the shipped quadruped_cases.toml)")
@@ -344,6 +390,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("file", help="a finished mjxsweep HDF5 file")
     p.add_argument("--out-dir", help="where to write the PNGs (default: next to the file)")
     p.add_argument("--no-overlay", action="store_true", help="do not draw or score the analytic stability boundary")
+    p.add_argument("--over", metavar="SWEEP.h5", help="a boundary file's panels drawn over this sweep's maps (same "
+                   "rates and duties)")
     p.set_defaults(func=cmd_plot)
     p = sub.add_parser("calibrate", help="find the knee spring rest angle that gives the target peak compression (λ = 1)")
     p.add_argument("--target", type=float, default=0.10, help="peak compression as a fraction of leg length")

@@ -75,7 +75,7 @@ def plot_map_at(data: dict[str, Any], path: Path, freq_index: int = -1, duty_ind
     return path
 
 
-def _spread(n: int, most: int) -> np.ndarray:
+def spread(n: int, most: int) -> np.ndarray:
     """Up to `most` indices spread evenly over range(n), ends included."""
     return np.unique(np.round(np.linspace(0, n - 1, min(n, most))).astype(int))
 
@@ -85,7 +85,7 @@ def plot_panels(data: dict[str, Any], path: Path, boundary: np.ndarray | None = 
     """Duty cycle (rows) × control frequency (columns) panels of λ × delay maps (dense grids: an even subset)."""
     lam, delay, freq, duty, settle, viable = _grid(data)
     vmax = float(data["config"]["max_settling_s"])
-    cols, rows = _spread(freq.size, max_cols), _spread(duty.size, max_rows)
+    cols, rows = spread(freq.size, max_cols), spread(duty.size, max_rows)
     fig, axes = plt.subplots(rows.size, cols.size, figsize=(2.6 * cols.size + 1.2, 2.3 * rows.size + 0.6),
                              sharex=True, sharey=True, squeeze=False, constrained_layout=True)
     mesh = None

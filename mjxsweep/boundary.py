@@ -1,0 +1,419 @@
+"""The stability boundary itself: per column of a grid, where along λ (or along the delay) the verdict changes.
+
+A column is one point of every other axis (delay × rate × duty, and drop height, K_total and the model options when
+they are swept). Every column is pre-scanned at N evenly spaced values of the searched axis, over the range of the
+config's axis (λ: 0 … 1 by default). Every pair of neighbouring pre-scan values whose verdicts differ brackets a
+transition. Then all brackets of all columns are bisected together: one engine batch per round (the sweep engine,
+any robot and backend), until each bracket is one lattice step wide. The lattice is the range at step `tol` (the
+pre-scan values lie on it), so where the verdict changes once inside a bracket the answer is exactly what a grid at
+step `tol` would give, from a few percent of its simulations. For the delay the step is at least one physics step,
+because delays are whole steps; a finer `timestep_s` resolves finer delays.
+
+Viability need not be monotone along λ, so every transition the pre-scan brackets is reported. A pre-scan of N
+values cannot see an island (or a gap) narrower than its step (range / (N − 1)) that lies between two of its values
+with the same verdict: such a pair brackets no transition, so none is searched. Each bracket found is bisected to one
+transition inside it; if it holds three (an island inside the bracket), one of them is found.
+
+The result, along λ: `lam_star` per column, the smallest λ such that every λ at or above it lands (the upper end of
+the highest bracket, a λ that was simulated and lands; NaN where the top of the range fails, the bottom of the range
+where every pre-scan value lands). Along the delay: `delay_star_s`, the largest delay such that every delay at or
+below it lands (the lower end of the lowest bracket; NaN where the shortest delay fails, the longest where every
+value lands).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import os
+import time
+from pathlib import Path
+from typing import Any, Iterator
+
+import h5py
+import numpy as np
+from tqdm import tqdm
+
+from .backends import check_release, describe_devices, pick_devices, resolve_backend
+from .chunkstore import BatchStore, batch_job, batch_key
+from .config import ConfigError, SweepConfig
+from .grid import AXIS_UNITS, FlatGrid, axis_values, flat_grid
+from .metrics import STATUS_TABLE
+from .plan import make_plan
+from .robots import get_robot
+from .storage import StorageError, check_writable, config_digest, now, write_gridded
+from .sweep import ESTIMATED_THROUGHPUT, run_sweep
+
+FORMAT = "mjxsweep.boundary/1"
+ALONG = {"lam": "lam", "delay": "delay_ms"}  # --along -> the config axis searched
+MAX_PRESCAN = 1001
+MAX_LATTICE = 10**6  # lattice steps over the searched range
+
+
+@dataclasses.dataclass(frozen=True)
+class Search:
+    """What is searched: the config (its searched axis gives the range), the axis, the tolerance in the axis' units
+    (λ, or ms for the delay) and the pre-scan size."""
+
+    config: SweepConfig
+    along: str = "lam"
+    tol: float = 1e-3
+    prescan: int = 11
+
+    @property
+    def axis(self) -> str:
+        return ALONG[self.along]
+
+    @property
+    def columns(self) -> SweepConfig:
+        """The config of the columns: the searched axis collapsed to its first value."""
+        return dataclasses.replace(self.config, **{self.axis: (getattr(self.config, self.axis)[0],)})
+
+    @property
+    def column_dims(self) -> tuple[str, ...]:
+        return tuple(a for a in self.columns.dims if a != self.axis)
+
+    @property
+    def column_shape(self) -> tuple[int, ...]:
+        return tuple(len(getattr(self.config, a)) for a in self.column_dims)
+
+    @property
+    def n_columns(self) -> int:
+        return math.prod(self.column_shape)
+
+    def span(self) -> tuple[float, float]:
+        """The searched range: λ, or whole physics steps of delay."""
+        values = np.asarray(getattr(self.config, self.axis), float)
+        lo, hi = float(values.min()), float(values.max())
+        if self.along == "delay":
+            dt_ms = self.config.timestep_s * 1e3
+            return float(round(lo / dt_ms)), float(round(hi / dt_ms))
+        return lo, hi
+
+    @property
+    def unit(self) -> float:
+        """The lattice step, in the units of `span`: tol for λ; for the delay tol in whole physics steps (≥ 1)."""
+        return self.tol if self.along == "lam" else float(max(1, round(self.tol / (self.config.timestep_s * 1e3))))
+
+    def lattice(self) -> np.ndarray:
+        """Every value the search may simulate, lo + k·unit up to hi (the last one clipped to hi): the grid at step
+        `tol` that the search answers for, without simulating it."""
+        lo, hi = self.span()
+        n = int(math.ceil((hi - lo) / self.unit - 1e-9))
+        return np.minimum(lo + np.arange(n + 1) * self.unit, hi)
+
+    def prescan_index(self) -> np.ndarray:
+        """Lattice indices of the pre-scan: N evenly spaced, both ends included."""
+        n = self.lattice().size
+        return np.unique(np.round(np.linspace(0, n - 1, min(self.prescan, n))).astype(np.int64))
+
+    def prescan_values(self) -> np.ndarray:
+        return self.lattice()[self.prescan_index()]
+
+    @property
+    def n_rounds(self) -> int:
+        """Bisection rounds for a bracket of the widest pre-scan step."""
+        width = int(np.max(np.diff(self.prescan_index()))) if self.prescan_index().size > 1 else 1
+        n = 0
+        while width > 1:
+            width, n = -(-width // 2), n + 1
+        return n
+
+    @property
+    def grid_equivalent(self) -> int:
+        """Simulations a plain grid at step `tol` over the same range and columns would need."""
+        return self.n_columns * self.lattice().size
+
+
+def make_search(config: SweepConfig, *, along: str = "lam", tol: float | None = None, prescan: int = 11) -> Search:
+    """Validate the search before anything compiles (errors name the field and the allowed range)."""
+    if along not in ALONG:
+        raise ConfigError(f"along: {along!r} is not one of {', '.join(ALONG)}")
+    if isinstance(prescan, bool) or not isinstance(prescan, int) or not 2 <= prescan <= MAX_PRESCAN:
+        raise ConfigError(f"prescan: {prescan!r} is out of range; allowed: 2 .. {MAX_PRESCAN} values")
+    dt_ms = config.timestep_s * 1e3
+    tol = (1e-3 if along == "lam" else dt_ms) if tol is None else tol
+    top = 0.5 if along == "lam" else 1e3  # λ: at least a lattice of 0, 0.5, 1
+    if not isinstance(tol, (int, float)) or isinstance(tol, bool) or not math.isfinite(tol) or not 0 < tol <= top:
+        unit = "" if along == "lam" else " ms"
+        raise ConfigError(f"tol: {tol!r} is out of range; allowed: 0 < tol <= {top:g}{unit}")
+    search = Search(config=config, along=along, tol=float(tol), prescan=prescan)
+    lo, hi = search.span()
+    if not hi > lo:
+        raise ConfigError(f"{search.axis}: the searched range is a single value ({lo:g}); give at least two values "
+                          "(its minimum and maximum are the range)")
+    if (hi - lo) / search.unit > MAX_LATTICE:
+        raise ConfigError(f"tol: {tol!r} is out of range for this range; allowed: tol >= range / {MAX_LATTICE:.0e}")
+    n = search.n_columns * search.prescan_values().size
+    if n > config.max_configs:
+        raise ConfigError(f"max_configs: the pre-scan has {n} configurations, more than max_configs "
+                          f"({config.max_configs}); raise it on purpose or search fewer columns")
+    check_release(search.columns, get_robot(config.robot))
+    return search
+
+
+# ------------------------------------------------------------------------------------------------ the search
+
+
+def _batch(search: Search, columns: FlatGrid, cols: np.ndarray, values: np.ndarray) -> FlatGrid:
+    """The configurations (column cols[i], searched value values[i])."""
+    g = columns.take(cols)
+    if search.along == "lam":
+        return dataclasses.replace(g, lam=values.astype(np.float32))
+    return dataclasses.replace(g, delay_steps=values.astype(np.int32))
+
+
+def _simulate(search: Search, grid: FlatGrid, label: str, *, store: BatchStore | None, resolved: str, device,
+              backend, stats: dict[str, Any]) -> np.ndarray:
+    """Viable (n,) of one batch, from the store when it was finished before."""
+    cfg = search.columns
+    key = batch_key(cfg, grid, resolved)
+    stored = store.get(label, key) if store is not None else None
+    if stored is None:
+        res = run_sweep(cfg, device=device, backend=backend, progress=False, dedupe=True, grid=grid)
+        stored = {"viable": np.asarray(res.metrics["viable"], bool),
+                  "n_simulated": np.int64(res.timings.get("n_simulated", grid.size)),
+                  **{k: np.float64(res.timings.get(k, 0.0)) for k in ("compile_s", "run_s")}}
+        stats["device"] = res.device
+        if store is not None:
+            store.put(label, key, stored)
+    else:
+        stats["reused_batches"] += 1
+    stats["n_simulations"] += int(stored["n_simulated"])
+    stats["n_configurations"] += grid.size
+    for k in ("compile_s", "run_s"):
+        stats[k] += float(stored[k])
+    stats["batches"].append(int(grid.size))
+    return stored["viable"]
+
+
+def rounds(search: Search, viable_of) -> Iterator[dict[str, np.ndarray]]:
+    """The search as a generator of its state after the pre-scan and after each bisection round: `viable_of(label,
+    cols, values)` simulates a batch. Brackets are pairs of lattice indices (lo < hi) with the verdict at lo; a round
+    simulates the middle of every bracket wider than one lattice step. The state: per bracket its column, its rank
+    among the column's transitions, its ends and the verdict at lo; and the pre-scan's verdicts (n_cols, n_values).
+    """
+    lattice, idx = search.lattice(), search.prescan_index()
+    n_cols = search.n_columns
+    cols = np.tile(np.arange(n_cols), idx.size)  # value-major: neighbouring columns (e.g. duties) share a value
+    pre = viable_of("prescan", cols, np.repeat(lattice[idx], n_cols)).reshape(idx.size, n_cols).T
+    c, i = np.nonzero(pre[:, 1:] != pre[:, :-1])
+    rank = np.arange(c.size) - np.searchsorted(c, c)  # np.nonzero is row-major: the rank within the column
+    order = np.lexsort((c, rank))  # bisect rank-major, so that neighbouring columns neighbour in the batch
+    c, i, rank = c[order], i[order], rank[order]
+    state = {"column": c, "index": rank, "lo": idx[i], "hi": idx[i + 1], "lo_viable": pre[c, i], "prescan": pre,
+             "prescan_values": lattice[idx], "lattice": lattice}
+    yield state
+    r = 0
+    while (open_ := state["hi"] - state["lo"] > 1).any():
+        r += 1
+        lo, hi = state["lo"][open_], state["hi"][open_]
+        mid = (lo + hi) // 2
+        v = viable_of(f"round-{r}", state["column"][open_], lattice[mid])
+        same = v == state["lo_viable"][open_]
+        state["lo"][open_] = np.where(same, mid, lo)
+        state["hi"][open_] = np.where(same, hi, mid)
+        yield state
+
+
+def boundary_of(search: Search, state: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """Per column (flat): the boundary value (lam_star or delay_star, in the units of `span`), the number of
+    transitions, and the brackets (n_cols, max_transitions) of lo, hi and the direction (1: fails below, lands above;
+    0: the reverse; −1: no such transition)."""
+    n_cols = search.n_columns
+    pre, values, lattice = state["prescan"], state["prescan_values"], state["lattice"]
+    n_tr = np.bincount(state["column"], minlength=n_cols).astype(np.int32)
+    width = max(1, int(n_tr.max()) if n_cols else 1)
+    lo = np.full((n_cols, width), np.nan)
+    hi = np.full((n_cols, width), np.nan)
+    up = np.full((n_cols, width), -1, np.int8)
+    c, k = state["column"], state["index"]
+    lo[c, k], hi[c, k], up[c, k] = lattice[state["lo"]], lattice[state["hi"]], (~state["lo_viable"]).astype(np.int8)
+    if search.along == "lam":  # the smallest λ from which every λ lands: above the highest transition
+        last = np.maximum(n_tr - 1, 0)
+        star = np.where(n_tr > 0, hi[np.arange(n_cols), last], values[0])
+        star = np.where(pre[:, -1], star, np.nan)
+    else:  # the largest delay up to which every delay lands: below the lowest transition
+        star = np.where(n_tr > 0, lo[:, 0], values[-1])
+        star = np.where(pre[:, 0], star, np.nan)
+    return {"star": star, "n_transitions": n_tr, "lo": lo, "hi": hi, "up": up}
+
+
+def search_boundary(search: Search, *, device: str | None = None, backend: str | None = "auto",
+                    progress: bool = True, store: BatchStore | None = None) -> dict[str, Any]:
+    """Run the search; returns the boundary (column-shaped arrays) and the statistics of the work."""
+    devs = pick_devices(device)
+    resolved = resolve_backend(backend, devs[0])
+    columns = flat_grid(search.columns)
+    stats: dict[str, Any] = {"n_simulations": 0, "n_configurations": 0, "compile_s": 0.0, "run_s": 0.0,
+                             "reused_batches": 0, "batches": [], "device": describe_devices(devs)}
+    t0 = time.perf_counter()
+
+    def viable_of(label, cols, values):
+        return _simulate(search, _batch(search, columns, cols, values), label, store=store, resolved=resolved,
+                         device=device, backend=backend, stats=stats)
+
+    state = None
+    with tqdm(total=1 + search.n_rounds, unit="round", disable=not progress,
+              desc=f"boundary [{search.config.robot}, {search.along}, {describe_devices(devs)}, {resolved}]") as bar:
+        for state in rounds(search, viable_of):
+            bar.set_postfix(brackets=int(state["column"].size), simulations=stats["n_simulations"])
+            bar.update(1)
+    stats["wall_s"] = time.perf_counter() - t0
+    stats["n_rounds"] = len(stats["batches"]) - 1
+    found = boundary_of(search, state)
+    shape = search.column_shape
+    scale = 1.0 if search.along == "lam" else search.config.timestep_s  # delay: steps -> s
+    return {"search": search, "backend": resolved, "device": stats["device"], "stats": stats, "shape": shape,
+            "star": (found["star"] * scale).reshape(shape), "n_transitions": found["n_transitions"].reshape(shape),
+            "lo": (found["lo"] * scale).reshape(*shape, -1), "hi": (found["hi"] * scale).reshape(*shape, -1),
+            "up": found["up"].reshape(*shape, -1), "prescan": state["prescan"].reshape(*shape, -1),
+            "prescan_values": state["prescan_values"] * scale}
+
+
+# ------------------------------------------------------------------------------------------------ the file
+
+
+def star_name(along: str) -> str:
+    return "lam_star" if along == "lam" else "delay_star_s"
+
+
+def write_boundary(path: str | os.PathLike, result: dict[str, Any], attrs: dict[str, Any]) -> Path:
+    """HDF5 in the sweep file's conventions: the columns' axes as dimension scales (delays in s), `lam_star` (or
+    `delay_star_s`) and `n_transitions` over them, the brackets over them × `transition`, the pre-scan's verdicts
+    over them × `prescan_value`; attributes n_simulations, tol, prescan, along."""
+    search = result["search"]
+    dims = search.column_dims
+    all_axes = axis_values(search.columns)
+    stored = {"delay_ms": "delay_s"}
+    axes = {stored.get(a, a): all_axes[stored.get(a, a)] for a in dims}
+    unit = "1" if search.along == "lam" else "s"
+    star = star_name(search.along)
+    desc = ("the smallest λ such that every λ at or above it lands (NaN: the top of the range fails)"
+            if search.along == "lam" else
+            "the largest delay such that every delay at or below it lands (NaN: the shortest delay fails)")
+    metrics = {star: result["star"], "n_transitions": result["n_transitions"]}
+    specs = {star: (unit, desc), "n_transitions": ("1", "verdict changes bracketed by the pre-scan")}
+    s = result["stats"]
+
+    def extra(fh):
+        tr = fh.create_dataset("transition", data=np.arange(result["lo"].shape[-1]))
+        tr.make_scale("transition")
+        pv = fh.create_dataset("prescan_value", data=result["prescan_values"])
+        pv.attrs["units"] = unit
+        pv.make_scale("prescan_value")
+        for name, data, u, d, last in (
+                ("bracket_lo", result["lo"], unit, "lower end of each transition's bracket (NaN: none)", tr),
+                ("bracket_hi", result["hi"], unit, "upper end of each transition's bracket (NaN: none)", tr),
+                ("bracket_up", result["up"], "1", "1: fails below the bracket and lands above it; 0: the reverse; "
+                 "-1: no such transition", tr),
+                ("prescan_viable", result["prescan"].astype(np.int8), "1", "verdicts of the pre-scan", pv)):
+            ds = fh.create_dataset(name, data=data)
+            ds.attrs["units"], ds.attrs["description"] = u, d
+            for k, a in enumerate(axes):
+                ds.dims[k].attach_scale(fh[a])
+                ds.dims[k].label = a
+            ds.dims[len(axes)].attach_scale(last)
+            ds.dims[len(axes)].label = last.name.lstrip("/")
+
+    all_attrs = {"along": search.along, "column_dims": list(axes), "tol": search.tol, "prescan": search.prescan,
+                 "n_simulations": s["n_simulations"], "n_configurations": s["n_configurations"],
+                 "n_rounds": s["n_rounds"], "grid_equivalent": search.grid_equivalent, "device": result["device"],
+                 "backend": result["backend"], "robot": search.config.robot,
+                 "config_digest": config_digest(search.config),
+                 "timings": {k: s[k] for k in ("compile_s", "run_s", "wall_s")}, "batches": s["batches"],
+                 "reused_batches": s["reused_batches"], **attrs}
+    return write_gridded(Path(path), FORMAT, axes, AXIS_UNITS, metrics, specs, STATUS_TABLE, search.config.to_dict(),
+                         all_attrs, extra=extra)
+
+
+def run_boundary(search: Search, out_path: str | os.PathLike, *, device=None, backend="auto", progress=True,
+                 force=False, resume=False) -> dict[str, Any]:
+    """Search and write the file; finished batches are kept in OUT.partial/ until then (--resume reuses them)."""
+    out = Path(out_path)
+    check_writable(out, force=force or resume)
+    with batch_job(out, resume=resume, force=force, what="boundary search") as store:
+        started = now()
+        result = search_boundary(search, device=device, backend=backend, progress=progress, store=store)
+        result["path"] = str(write_boundary(out, result, {"start_time": started}))
+    return result
+
+
+def dry_run(search: Search, *, device: str | None = None, backend: str = "auto") -> str:
+    """What a search would simulate: the pre-scan exactly (after dedupe), the bisection for one transition per
+    column, and the time at the leg's measured rate."""
+    cfg = search.columns
+    robot = get_robot(cfg.robot)
+    devs = pick_devices(device)
+    resolved = resolve_backend(backend, devs[0])
+    columns = flat_grid(cfg)
+    values = search.prescan_values()
+    cols = np.tile(np.arange(search.n_columns), values.size)
+    plan = make_plan(cfg, robot, devs, _batch(search, columns, cols, np.repeat(values, search.n_columns)))
+    n_pre = plan.n_runs + plan.n_refs
+    per_round = search.n_columns * plan.n_runs / max(1, cols.size) + plan.n_refs
+    n_bis = int(round(search.n_rounds * per_round))
+    rate = ESTIMATED_THROUGHPUT.get((devs[0].platform, resolved), ESTIMATED_THROUGHPUT[("cpu", "mjx")]) * len(devs)
+    total = n_pre + n_bis
+    unit = "" if search.along == "lam" else " ms"
+    return "\n".join([
+        f"robot       {robot.name}; along {search.along} over {search.span()[0]:g} .. {search.span()[1]:g}"
+        + (" physics steps" if search.along == "delay" else "") + f", tol {search.tol:g}{unit}",
+        f"columns     {' x '.join(map(str, search.column_shape))} ({', '.join(search.column_dims)}) = "
+        f"{search.n_columns}",
+        f"pre-scan    {values.size} values x {search.n_columns} columns = {cols.size} configurations, {n_pre} "
+        f"simulations (after dedupe, with {plan.n_refs} λ = 1 references)",
+        f"bisection   {search.n_rounds} rounds; ≈ {n_bis} simulations if every column has one transition",
+        f"total       ≈ {total} simulations; a grid at step {search.tol:g}{unit} would need "
+        f"{search.grid_equivalent} (≈ {search.grid_equivalent / max(total, 1):.0f}x more)",
+        f"device      {describe_devices(devs)}, backend {resolved}",
+        f"estimate    ≈ {total * cfg.n_steps / rate:.1f} s of simulation at {rate:.3g} configuration-steps/s (the "
+        "leg's rate)" + (" (+ compile ≈ 10 s per batch size)" if resolved == "mjx" else ""),
+    ])
+
+
+def format_summary(result: dict[str, Any]) -> str:
+    search, s = result["search"], result["stats"]
+    star = result["star"]
+    unit, scale = ("", 1.0) if search.along == "lam" else (" ms", 1e3)
+    finite = star[np.isfinite(star)] * scale
+    lines = [
+        f"columns     {' x '.join(map(str, search.column_shape))} ({', '.join(search.column_dims)}) = {search.n_columns}",
+        f"device      {result['device']}, backend {result['backend']}",
+        f"work        {s['n_simulations']} simulations ({s['n_configurations']} configurations) in 1 pre-scan + "
+        f"{s['n_rounds']} rounds; a grid at step {search.tol:g}{unit} needs {search.grid_equivalent} "
+        f"({search.grid_equivalent / max(s['n_simulations'], 1):.0f}x more)"
+        + (f"; {s['reused_batches']} batches reused" if s["reused_batches"] else ""),
+        f"time        compile {s['compile_s']:.2f} s, run {s['run_s']:.2f} s, wall {s['wall_s']:.2f} s",
+        f"{star_name(search.along):<11} {finite.size} columns with a boundary"
+        + (f" ({finite.min():g} .. {finite.max():g}{unit})" if finite.size else "")
+        + f", {int(np.isnan(star).sum())} NaN; {int((result['n_transitions'] > 1).sum())} columns with more than "
+        "one transition",
+    ]
+    if "path" in result:
+        lines.append(f"output      {result['path']}")
+    return "\n".join(lines)
+
+
+def is_boundary_file(path: str | os.PathLike) -> bool:
+    try:
+        with h5py.File(path, "r") as fh:
+            return fh.attrs.get("format") == FORMAT
+    except OSError:
+        return False
+
+
+def read_boundary(path: str | os.PathLike) -> dict[str, Any]:
+    """A boundary file as plain NumPy: axes (the columns'), the boundary, the brackets, the attributes."""
+    path = Path(path)
+    with h5py.File(path, "r") as fh:
+        if fh.attrs.get("format") != FORMAT:
+            raise StorageError(f"file: {path} is not an mjxsweep boundary file (format {fh.attrs.get('format')!r})")
+        attrs = {k: (v.decode() if isinstance(v, bytes) else v) for k, v in fh.attrs.items()}
+        along = attrs["along"]
+        config = json.loads(attrs["config"])
+        dims = json.loads(attrs["column_dims"])
+        return {"axes": {d: fh[d][...] for d in dims}, "star": fh[star_name(along)][...],
+                "n_transitions": fh["n_transitions"][...], "lo": fh["bracket_lo"][...], "hi": fh["bracket_hi"][...],
+                "up": fh["bracket_up"][...], "along": along, "config": config, "attrs": attrs}

@@ -1,0 +1,127 @@
+"""`mjxsweep boundary`: the bisection against a known synthetic boundary (islands, several transitions, the pre-scan's
+blind spot), against a grid of the engine's own verdicts, along the delay, and a search killed from outside that
+resumes to the same file."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import h5py
+import numpy as np
+import pytest
+
+from mjxsweep.boundary import boundary_of, make_search, read_boundary, rounds, run_boundary
+from mjxsweep.config import ConfigError
+from mjxsweep.robots import robot_config
+from mjxsweep.sweep import run_sweep
+
+
+def synthetic(search, truth):
+    """Run the search against `truth(column, value) -> bool`, counting the batches and the configurations."""
+    calls = []
+
+    def viable_of(label, cols, values):
+        calls.append((label, cols.size))
+        return np.array([truth(c, v) for c, v in zip(cols, values)], bool)
+
+    *_, state = rounds(search, viable_of)
+    return boundary_of(search, state), calls
+
+
+def test_bisection_brackets_every_transition_the_prescan_sees():
+    cfg = robot_config({"delay_ms": [0.0, 10.0, 20.0, 30.0], "freq_hz": [1000.0], "duty": [1.0]}, "leg")
+    search = make_search(cfg, tol=1e-3, prescan=11)
+    edges = {0: [0.3137], 1: [], 2: [0.2222, 0.5555, 0.7777], 3: [0.4411, 0.4711]}  # an island 0.03 wide in col 3
+    lands_at_0 = {0: False, 1: True, 2: False, 3: False}
+
+    def truth(c, v):
+        return lands_at_0[c] ^ (sum(v >= e for e in edges[c]) % 2 == 1)
+
+    found, calls = synthetic(search, truth)
+    assert found["n_transitions"].tolist() == [1, 0, 3, 0]  # the island lies between two pre-scan values: unseen
+    assert found["star"][0] == pytest.approx(0.314, abs=1e-12)  # the grid at step 0.001 would say so too
+    assert found["star"][1] == 0.0  # every λ lands
+    assert found["star"][2] == pytest.approx(0.778, abs=1e-12)  # above the highest transition
+    assert np.isnan(found["star"][3])  # λ = 1 fails
+    lo, hi = found["lo"][2, :3], found["hi"][2, :3]
+    assert ((lo <= np.array(edges[2])) & (np.array(edges[2]) <= hi)).all() and (hi - lo <= 1e-3 + 1e-12).all()
+    assert found["up"][2, :3].tolist() == [1, 0, 1] and found["up"][0, 0] == 1
+    assert [label for label, _ in calls] == ["prescan"] + [f"round-{r}" for r in range(1, 8)]  # 100 -> 1 step
+    assert search.n_rounds == 7 and search.grid_equivalent == 4 * 1001
+    assert calls[0][1] == 44 and all(n == 4 for _, n in calls[1:])  # one batch per round, every bracket in it
+
+
+def test_delay_search_is_in_whole_physics_steps():
+    cfg = robot_config({"lam": [0.0, 0.5], "delay_ms": [0.0, 70.0], "freq_hz": [1000.0], "duty": [1.0]}, "leg")
+    search = make_search(cfg, along="delay", tol=0.1, prescan=8)  # below one step: one step
+    assert search.unit == 1.0 and search.lattice().size == 71
+    limit = {0: 23, 1: 47}  # lands for delay steps <= limit
+    found, _ = synthetic(search, lambda c, v: v <= limit[c])
+    assert found["star"].tolist() == [23.0, 47.0]  # exact, in steps (1 ms)
+    assert (found["hi"][:, 0] - found["lo"][:, 0]).tolist() == [1.0, 1.0]
+
+
+@pytest.mark.parametrize("kw,match", [({"tol": 0.0}, "tol: 0.0 is out of range"), ({"tol": 0.7}, "tol: 0.7"),
+                                      ({"prescan": 1}, "prescan: 1"), ({"prescan": 2.5}, "prescan: 2.5"),
+                                      ({"along": "duty"}, "along: 'duty' is not one of")])
+def test_bad_search_is_one_clear_error(kw, match):
+    with pytest.raises(ConfigError, match=match):
+        make_search(robot_config({}, "leg"), **kw)
+
+
+SMALL = {"delay_ms": [0.0, 30.0, 45.0], "freq_hz": [50.0, 1000.0], "duty": [1.0], "duration_s": 1.0}
+
+
+def test_boundary_agrees_with_a_grid_of_the_same_engine(tmp_path):
+    """λ* lies in the bracketing step of a λ grid at step 0.05 (the same engine's verdicts), and at most the grid's
+    step above its own λ*."""
+    cfg = robot_config(SMALL | {"lam": [0.0, 1.0]}, "leg")
+    search = make_search(cfg, tol=0.01, prescan=5)
+    res = run_boundary(search, tmp_path / "b.h5", backend="native", progress=False)
+    grid_cfg = robot_config(SMALL | {"lam": list(np.round(np.arange(0, 1.0001, 0.05), 2))}, "leg")
+    viable = run_sweep(grid_cfg, backend="native", progress=False).metrics["viable"].astype(bool)
+    viable = viable.reshape(grid_cfg.grid_shape)  # (lam, delay, freq, duty)
+    lam = np.array(grid_cfg.lam)
+    above = np.flip(np.logical_and.accumulate(np.flip(viable, 0), 0), 0)
+    grid_star = np.where(above.any(0), lam[np.argmax(above, 0)], np.nan)
+    star = res["star"]
+    assert np.isnan(star).tolist() == np.isnan(grid_star).tolist()
+    ok = np.isfinite(star)
+    assert (star[ok] <= grid_star[ok] + 1e-6).all() and (star[ok] > grid_star[ok] - 0.05 - 1e-6).all(), (star,
+                                                                                                         grid_star)
+    assert res["stats"]["n_simulations"] < viable.size  # fewer simulations than the coarse grid itself
+    data = read_boundary(res["path"])
+    np.testing.assert_array_equal(data["star"], star)
+    assert list(data["axes"]) == ["delay_s", "freq_hz", "duty"] and data["attrs"]["n_simulations"] > 0
+    with h5py.File(res["path"]) as fh:
+        assert fh["lam_star"].dims[0][0].name == "/delay_s" and fh.attrs["tol"] == 0.01
+
+
+def test_a_killed_search_resumes_to_the_same_file(tmp_path):
+    """SIGKILL from outside as soon as the pre-scan batch is on disk; --resume reuses it; the file equals an
+    uninterrupted search's."""
+    flags = ["--lam", "0,1", "--delay-ms", "0,40", "--freq-hz", "1000", "--duty", "1", "--duration", "1",
+             "--prescan", "5", "--tol", "0.02", "--backend", "native", "--no-plots", "--quiet"]
+    out = tmp_path / "killed.h5"
+    cmd = [sys.executable, "-m", "mjxsweep", "boundary", *flags, "--out", str(out)]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    parts = tmp_path / "killed.h5.partial"
+    deadline = time.monotonic() + 300
+    while proc.poll() is None and time.monotonic() < deadline:
+        if parts.is_dir() and any(p.name.startswith("prescan.") for p in parts.iterdir()):
+            os.kill(proc.pid, signal.SIGKILL)
+            break
+        time.sleep(0.01)
+    assert proc.wait(timeout=60) == -signal.SIGKILL, "the search finished before it could be killed"
+    done = subprocess.run(cmd + ["--resume"], capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    assert "batches reused" in done.stdout and not parts.exists()
+    whole = tmp_path / "whole.h5"
+    assert subprocess.run(cmd[:-1] + [str(whole)], capture_output=True, timeout=300).returncode == 0
+    a, b = read_boundary(out), read_boundary(whole)
+    for k in ("star", "n_transitions", "lo", "hi", "up"):
+        np.testing.assert_array_equal(a[k], b[k])
+    assert json.loads(a["attrs"]["batches"]) == json.loads(b["attrs"]["batches"])
