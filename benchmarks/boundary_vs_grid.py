@@ -68,8 +68,10 @@ def main() -> None:
           f"{rep['grid_equivalent'] / rep['n_simulations_boundary']:.0f}x more)")
     print(f"{rep['brackets_overlap']} of {rep['columns']} columns: the search's bracket of λ* overlaps the grid's "
           "bracketing step (both hold the true boundary)")
-    for d in rep["disagreements"]:
+    for d in rep["disagreements"][:40]:
         print(f"  {d}")
+    if len(rep["disagreements"]) > 40:
+        print(f"  ... {len(rep['disagreements']) - 40} more")
     if args.json:
         with open(args.json, "w") as fh:
             json.dump(rep, fh, indent=1)
