@@ -11,7 +11,8 @@ from importlib import metadata as _metadata
 _API = {"ConfigError": "config", "SweepConfig": "config", "make_config": "config", "parse_spec": "config",
         "METRICS": "metrics", "Status": "metrics", "ROBOTS": "robots", "Robot": "robots", "get_robot": "robots",
         "robot_config": "robots", "read_results": "storage", "run_sweep": "sweep", "simulate_points": "sweep",
-        "sweep_to_file": "sweep"}
+        "sweep_to_file": "sweep", "make_search": "boundary", "search_boundary": "boundary",
+        "read_boundary": "boundary"}
 
 try:
     __version__ = _metadata.version("mjxsweep")
