@@ -56,7 +56,7 @@ def _curve(data: dict[str, Any]):
     """x axis values and label, and the boundary (x, freq, duty) with its bracket."""
     if data["along"] == "lam":
         return data["axes"]["delay_s"] * 1e3, "delay (ms)", r"$\lambda^*$ (smallest λ from which every λ lands)"
-    return data["axes"]["lam"], r"$\lambda$", "delay margin (ms): largest delay up to which every delay lands"
+    return data["axes"]["lam"], r"$\lambda$", "delay margin (ms): every delay up to it lands"
 
 
 def plot_boundary_curves(data: dict[str, Any], path: Path, analytic: np.ndarray | None) -> Path:
