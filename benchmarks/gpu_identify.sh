@@ -11,7 +11,7 @@ clean() { tr '\r' '\n' | grep -v "cfg/s\]$\|s/cfg\]$\|round\]$\|it/s\]$"; }
 export PYTHONUNBUFFERED=1
 echo "+ identify quadruped.xml (both criteria, leg check) $(date -u +%T), $(left) s left"
 timeout $(( $(left) - 20 )) python3 -m mjxsweep identify --models quadruped.xml --out "$out/ident_a.h5" --force \
-  2>&1 | clean | tee "$out/ident_a.log" | tail -60
+  2>&1 | tr '\r' '\n' | tee "$out/ident_a.log" | clean | tail -60; grep "cfg/s\]$" "$out/ident_a.log" | tail -4
 if [ "$(left)" -gt 240 ]; then
   echo "+ identify quadruped_knees_inward.xml $(date -u +%T), $(left) s left"
   timeout $(( $(left) - 20 )) python3 -m mjxsweep identify --models quadruped_knees_inward.xml --no-leg \
