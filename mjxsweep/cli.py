@@ -1,5 +1,5 @@
-"""Command line: `mjxsweep sweep | quadruped | identify | merge | plot | calibrate | bench | compare | analyze`. Device flags
-and process-wide JAX settings live here only."""
+"""Command line: `mjxsweep sweep | boundary | quadruped | identify | sensitivity | scaling | merge | plot | calibrate
+| bench | compare | analyze`. Device flags and process-wide JAX settings live here only."""
 
 from __future__ import annotations
 
@@ -17,6 +17,8 @@ import numpy as np
 from . import analysis as an
 from .analysis_report import run_analysis, scalar_report
 from .bench import format_table, run_bench
+from . import scaling as sc
+from .sensitivity import format_table as format_sensitivity, run_sensitivity, write_json as write_sensitivity
 from .boundary import dry_run as boundary_dry_run, format_summary as boundary_summary, is_boundary_file, make_search, \
     run_boundary
 from .boundary_plots import plot_boundary_file
@@ -24,7 +26,7 @@ from .calibration import calibrate_rest_angle
 from .chunkstore import partial_dir
 from .cases import format_case_table, load_cases, run_cases
 from .identify import best_combinations, load_spec, run_identification, summary
-from .compare import compare_measured
+from .compare import format_table as format_compare, run_compare, source_mode
 from .config import MODEL_AXES, PRESETS, ConfigError, MjxsweepError, load_toml, parse_spec
 from .grid import flat_grid
 from .metrics import STATUS_TABLE
@@ -43,9 +45,10 @@ def _add_sweep_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--model", choices=tuple(ROBOTS), default=None,
                    help="the robot (default: the config file's `robot`, else the leg); its defaults (duration, rest "
                         "angle, criteria) apply before --config and the flags")
-    p.add_argument("--preset", choices=("paper", "dense"), default="paper",
-                   help="named grid: the paper's 4725 configurations, or 'dense' (λ 0.01 × 1 ms × 15 rates × 10 duties "
-                        "= 1 075 650); --config and flags override it")
+    p.add_argument("--preset", choices=("paper", "dense", "hardware"), default="paper",
+                   help="named grid: the paper's 4725 configurations, 'dense' (λ 0.01 × 1 ms × 15 rates × 10 duties "
+                        "= 1 075 650), or 'hardware' (the paper's hardware grid: λ 0, 0.37, 0.67, 1 × delays 0, 10, 20, "
+                        "30, 50 ms × 10, 100, 1000 Hz × duty 1 = 60); --config and flags override it")
     p.add_argument("--config", metavar="FILE.toml", help="TOML file with any config keys (lam, delay_ms, freq_hz, duty, "
                    "duration_s, robot, ...); flags override it")
     p.add_argument("--lam", metavar="SPEC", help="passive ratio λ in [0, 1]: a list 0,0.5,1 or start:stop:step "
@@ -163,6 +166,18 @@ def cmd_boundary(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_sensitivity(args: argparse.Namespace) -> int:
+    config = _config_from_args(args)
+    if args.json:
+        check_writable(Path(args.json), force=True)
+    _setup_jax(args.device)
+    result = run_sensitivity(config, device=args.device, backend=args.backend, progress=not args.quiet)
+    print(format_sensitivity(result))
+    if args.json:
+        print(f"wrote {write_sensitivity(args.json, result)}")
+    return 0
+
+
 def cmd_quadruped(args: argparse.Namespace) -> int:
     check_writable(Path(args.out), force=args.force)
     case_file = load_cases(args.cases)  # validated before anything compiles
@@ -196,6 +211,33 @@ def cmd_identify(args: argparse.Namespace) -> int:
     else:
         print(result["report"])
         print(f"wrote {result['path']} and {result['figure']}")
+    return 0
+
+
+def cmd_scaling(args: argparse.Namespace) -> int:
+
+    masses = sc.parse_masses(args.mass_kg) if args.mass_kg else sc.DEFAULT_MASSES_KG
+    if not args.sweep:
+        used = [f for f, v in (("--freq-hz", args.freq_hz), ("--duty", args.duty), ("--tol", args.tol),
+                               ("--prescan", args.prescan), ("--out", args.out), ("--resume", args.resume))
+                if v not in (None, False)]
+        if used:
+            raise ConfigError(f"sweep: {', '.join(used)} {'applies' if len(used) == 1 else 'apply'} only with --sweep")
+        print(json.dumps(sc.delay_table(masses)) if args.json else sc.format_delay_table(masses))
+        return 0
+    axes = {k: parse_spec(k, getattr(args, k)) for k in ("freq_hz", "duty") if getattr(args, k)}
+    knobs = {k: getattr(args, k) for k in ("tol", "prescan") if getattr(args, k) is not None}
+    spec = sc.make_scaling(masses, **axes, **knobs, model_dir=args.model_dir)  # validated before anything compiles
+    out = args.out or "outputs/scaling.h5"
+    check_writable(Path(out), force=args.force or args.resume)
+    _setup_jax(args.device)
+    result = sc.run_scaling(spec, out, device=args.device, backend=args.backend, progress=not (args.quiet or args.json),
+                            force=args.force, resume=args.resume)
+    figure = None if args.no_plots else str(sc.plot_scaling_file(result["path"]))
+    if args.json:
+        print(json.dumps(sc.summary_json(result) | {"figure": figure}))
+    else:
+        print(sc.summary_table(result) + (f"\nfigure      {figure}" if figure else ""))
     return 0
 
 
@@ -280,10 +322,14 @@ def cmd_bench(args: argparse.Namespace) -> int:
 
 
 def cmd_compare(args: argparse.Namespace) -> int:
-    offset = args.offset if args.offset == "auto" else float(args.offset)
-    res = compare_measured(args.measured, {"lam": args.lam, "freq_hz": args.freq_hz, "delay_ms": args.delay_ms,
-                                           "duty": args.duty}, offset=offset, plot_path=args.plot)
-    print(json.dumps(res, indent=2))
+
+    plot = None if args.no_plot else args.plot or ("outputs/compare.png" if source_mode(args.measured) == "csv"
+                                                   else "outputs/compare_map.png")
+    _setup_jax(args.device)
+    res = run_compare(args.measured, {"lam": args.lam, "freq_hz": args.freq_hz, "delay_ms": args.delay_ms,
+                                      "duty": args.duty}, offset_s=args.offset, align=args.align, plot_path=plot,
+                      json_path=args.json, csv_path=args.csv, backend=args.backend, device=args.device)
+    print(format_compare(res))
     return 0
 
 
@@ -351,6 +397,13 @@ def build_parser() -> argparse.ArgumentParser:
                        ("--dry-run", "print the number of simulations and a time estimate; run nothing")):
         p.add_argument(flag, action="store_true", help=text)
     p.set_defaults(func=cmd_boundary)
+    p = sub.add_parser("sensitivity", help="rerun the leg's grid under each reading of what the paper leaves unstated "
+                       "(settling band and origin, calibration, torque bound, one-way spring): changed cells, claims",
+                       formatter_class=_Help)
+    _add_sweep_args(p)
+    p.add_argument("--json", metavar="OUT.json", help="also write the table as JSON")
+    p.add_argument("--quiet", action="store_true", help="no progress bars")
+    p.set_defaults(func=cmd_sensitivity)
     p = sub.add_parser("quadruped", help="the paper's seven quadruped drop cases (verdicts vs the paper, figures, "
                        "snapshots)", formatter_class=_Help)
     p.add_argument("--cases", metavar="FILE", help="case file (TOML; default: the shipped quadruped_cases.toml)")
@@ -380,6 +433,29 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--device", choices=("cpu", "gpu"), help="JAX device (default: the GPU when JAX sees one)")
     p.add_argument("--backend", choices=("auto", "mjx", "native"), default="auto", help="simulator (as for sweep)")
     p.set_defaults(func=cmd_identify)
+    p = sub.add_parser("scaling", help="the animal delay 0.031·M^0.21 s per mass; with --sweep, the smallest λ a "
+                       "geometrically scaled leg of each mass needs to land with it, per control rate (docs/scaling.md)",
+                       formatter_class=_Help)
+    p.add_argument("--mass-kg", metavar="SPEC", help="masses in kg: a list 0.1,0.6,2, start:stop:step, or "
+                   "log:START:STOP:N (N log-spaced values, ends included; default 0.1,0.6,2,10,100)")
+    p.add_argument("--json", action="store_true", help="print JSON ({\"mass_kg\": [...], \"delay_s\": [...]}; with "
+                   "--sweep the result summary)")
+    p.add_argument("--sweep", action="store_true", help="search λ* per mass and rate (the scaled leg, 0.01 .. 250 kg)")
+    p.add_argument("--freq-hz", metavar="SPEC", help="control rates in Hz (default 20,50,100,250,1000)")
+    p.add_argument("--duty", metavar="SPEC", help="duty cycles, fractions (default 1)")
+    p.add_argument("--tol", type=float, help="λ step of the search's lattice (default 0.02)")
+    p.add_argument("--prescan", type=int, help="pre-scan values per column (default 26: one bisection round at tol "
+                   "0.02)")
+    p.add_argument("--out", help="HDF5 output path (default outputs/scaling.h5); the figure goes next to it")
+    p.add_argument("--model-dir", metavar="DIR", help="where the generated MJCF of each mass go (default: a folder "
+                   "in the system's temporary directory; the file keeps a copy of each)")
+    for flag, text in (("--resume", "continue an interrupted sweep from the batches stored in OUT.partial/"),
+                       ("--force", "overwrite an existing output file and discard an interrupted sweep"),
+                       ("--no-plots", "skip the figure"), ("--quiet", "no progress bar")):
+        p.add_argument(flag, action="store_true", help=text)
+    p.add_argument("--device", choices=("cpu", "gpu"), help="JAX device (default: the GPU when JAX sees one)")
+    p.add_argument("--backend", choices=("auto", "mjx", "native"), default="auto", help="simulator (as for sweep)")
+    p.set_defaults(func=cmd_scaling)
     p = sub.add_parser("merge", help="join the shard files of one grid (from `sweep --shard i/N`) into one file")
     p.add_argument("shards", nargs="+", help="shard files")
     p.add_argument("--out", default="outputs/leg_sweep.h5", help="merged HDF5 output path")
@@ -413,16 +489,25 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", metavar="PATH", help="also write the results as JSON")
     p.add_argument("--force", action="store_true", help="overwrite an existing --json file")
     p.set_defaults(func=cmd_bench)
-    p = sub.add_parser("compare", help="sim-to-real: compare a measured hip trajectory (CSV) with its simulation",
-                       formatter_class=_Help)
-    p.add_argument("measured", help="CSV with '# key = value' header lines and columns time_s,hip_height_m "
-                   "(docs/compare.md)")
-    p.add_argument("--lam", type=float, help="passive ratio (overrides the CSV header)")
-    p.add_argument("--freq-hz", type=float, help="control frequency in Hz (overrides the header)")
-    p.add_argument("--delay-ms", type=float, help="delay in ms (overrides the header)")
-    p.add_argument("--duty", type=float, help="duty cycle as a fraction (overrides the header)")
-    p.add_argument("--offset", default="auto", help="seconds added to the measured times, or 'auto' (best within ±0.1 s)")
-    p.add_argument("--plot", default="outputs/compare.png", help="figure with both trajectories")
+    p = sub.add_parser("compare", help="sim-to-real: measured hip trajectories (a CSV, a folder of CSVs or a manifest) "
+                       "against ONE simulation batch; e_sim2real = RMSE / leg length in %%", formatter_class=_Help)
+    p.add_argument("measured", help="a measured CSV ('# key = value' header lines, columns time_s,hip_height_m), a "
+                   "folder of them, or a manifest (.csv with a file column, or .toml with [[drop]] tables) listing "
+                   "each drop's lam, freq_hz, delay_ms, duty (docs/compare.md)")
+    p.add_argument("--lam", type=float, help="passive ratio (one CSV only: overrides its header)")
+    p.add_argument("--freq-hz", type=float, help="control frequency in Hz (one CSV only: overrides the header)")
+    p.add_argument("--delay-ms", type=float, help="delay in ms (one CSV only: overrides the header)")
+    p.add_argument("--duty", type=float, help="duty cycle as a fraction (one CSV only: overrides the header)")
+    p.add_argument("--offset", type=float, metavar="S", help="seconds added to every measured time (default 0)")
+    p.add_argument("--align", action="store_true", help="shift each drop's measured times by the offset within ±0.1 s "
+                   "(1 ms steps) that minimises its e_sim2real, and report it (off: no shift)")
+    p.add_argument("--plot", help="figure: both trajectories for one CSV (default outputs/compare.png), the map over "
+                   "the grid for several (default outputs/compare_map.png)")
+    p.add_argument("--no-plot", action="store_true", help="draw no figure")
+    p.add_argument("--json", metavar="PATH", help="also write the table, summary and definition as JSON")
+    p.add_argument("--csv", metavar="PATH", help="also write the table as CSV")
+    p.add_argument("--device", choices=("cpu", "gpu"), help="JAX device (default: the GPU when JAX sees one)")
+    p.add_argument("--backend", choices=("auto", "mjx", "native"), default="auto", help="simulator (as for sweep)")
     p.set_defaults(func=cmd_compare)
     p = sub.add_parser("analyze", help="reduced-order pendulum: Padé poles, exact critical delay, sampled-data map",
                        formatter_class=_Help)

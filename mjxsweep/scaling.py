@@ -22,13 +22,14 @@ from typing import Any, Sequence
 
 import h5py
 import numpy as np
+from matplotlib.ticker import FormatStrFormatter, NullFormatter
 from tqdm import tqdm
 
 from .boundary import make_search, search_boundary
 from .chunkstore import BatchStore, batch_job
 from .config import ConfigError, SweepConfig, parse_spec
 from .grid import AXIS_UNITS, axis_values
-from .link import analytic_stable, leg_pendulum
+from .link import analytic_viable, leg_pendulum
 from .metrics import STATUS_TABLE
 from .plots import plt
 from .robots import get_robot, robot_config
@@ -41,8 +42,13 @@ DEFAULT_MASSES_KG = (0.1, 0.6, 2.0, 10.0, 100.0)
 DEFAULT_FREQ_HZ = (20.0, 50.0, 100.0, 250.0, 1000.0)  # the paper's rates
 DEFAULT_DUTY = (1.0,)
 DEFAULT_TOL = 0.02
+# 26 pre-scan values on the 51-value lattice of tol 0.02 leave one bisection round: two engine batches per mass. The
+# native backend's batch costs ≈ 2.5 ms per physics step whatever its size (its per-step Python and JAX dispatch), so
+# this halves the time of the boundary's default 11 (three rounds, four batches): 13.3 s against 24.7 s for the
+# 0.6 kg leg at 3 rates on the 2-core CPU, the same λ*.
+DEFAULT_PRESCAN = 26
 FORMAT = "mjxsweep.scaling/1"
-FINE = 401  # λ values of the linearised leg's boundary (step 0.0025)
+LINEAR_LAM = 101  # λ values of the linearised leg's boundary (step 0.01)
 MAX_MASSES = 1000
 UNITS = {**AXIS_UNITS, "mass_kg": "kg"}
 
@@ -134,7 +140,7 @@ def mass_config(mass_kg: float, freq_hz: Sequence[float] = DEFAULT_FREQ_HZ, duty
 
 
 def make_scaling(masses: Sequence[float] = DEFAULT_MASSES_KG, *, freq_hz: Sequence[float] = DEFAULT_FREQ_HZ,
-                 duty: Sequence[float] = DEFAULT_DUTY, tol: float = DEFAULT_TOL, prescan: int = 11,
+                 duty: Sequence[float] = DEFAULT_DUTY, tol: float = DEFAULT_TOL, prescan: int = DEFAULT_PRESCAN,
                  model_dir: str | Path | None = None) -> dict[str, Any]:
     """Every mass's config and boundary search, validated before anything compiles (one ConfigError naming the
     field): masses within the scaled leg's range, the rates and duties as a sweep's, tol and prescan as a search's."""
@@ -162,13 +168,14 @@ def leg_numbers(config: SweepConfig) -> dict[str, float]:
 
 
 def linear_lam_star(config: SweepConfig) -> np.ndarray:
-    """(freq, duty): the linearised leg's boundary, the smallest λ on a 0.0025 grid from which every λ is
-    sampled-data stable (NaN: λ = 1 is not)."""
-    lam = np.linspace(0.0, 1.0, FINE)
+    """(freq, duty): the linearised leg's λ* on a 0.01 grid, the smallest λ from which every λ lands when the linear
+    leg's own landing is scored by the simulation's viability rule (`link.analytic_viable(..., "response")`, which
+    predicts 97.9 % of the paper grid's verdicts, docs/analysis.md); NaN where λ = 1 fails."""
+    lam = np.linspace(0.0, 1.0, LINEAR_LAM)
     axes = axis_values(config)
-    ok = analytic_stable({"axes": {"lam": lam, "delay_s": axes["delay_s"], "freq_hz": axes["freq_hz"],
-                                   "duty": axes["duty"]}, "config": config.to_dict()})[:, 0]  # (lam, freq, duty)
-    above = np.flip(np.logical_and.accumulate(np.flip(ok, 0), 0), 0)
+    ok = analytic_viable({"axes": {"lam": lam, "delay_s": axes["delay_s"], "freq_hz": axes["freq_hz"],
+                                   "duty": axes["duty"]}, "config": config.to_dict()}, "response")[:, 0]
+    above = np.flip(np.logical_and.accumulate(np.flip(ok, 0), 0), 0)  # (lam, freq, duty): every λ at or above lands
     return np.where(above.any(axis=0), lam[np.argmax(above, axis=0)], np.nan)
 
 
@@ -225,8 +232,9 @@ def write_scaling(path: str | os.PathLike, result: dict[str, Any], attrs: dict[s
     specs = {
         "lam_star": ("1", "the smallest lam such that every lam at or above it lands, with the animal delay of the "
                      "mass (NaN: lam = 1 fails)"),
-        "lam_star_linear": ("1", "the linearised leg's: the smallest lam (step 0.0025) from which every lam is "
-                            "sampled-data stable (NaN: lam = 1 is not)"),
+        "lam_star_linear": ("1", "the linearised leg's: the smallest lam (step 0.01) from which every lam lands when "
+                            "its linear landing is scored by the same viability rule (mjxsweep.link, 'response'; "
+                            "NaN: lam = 1 fails)"),
         "n_transitions": ("1", "verdict changes bracketed by the pre-scan"),
         "omega_n_period": ("1", "omega_n / freq_hz: the control period in units of 1 / omega_n"),
     }
@@ -289,42 +297,57 @@ def read_scaling(path: str | os.PathLike) -> dict[str, Any]:
 
 
 def plot_scaling_file(path: str | os.PathLike, out: str | os.PathLike | None = None) -> Path:
-    """λ* against mass per rate (log mass; the animal delay on the top axis), and λ* against delay × ω_n (the
-    dimensionless view); the linearised leg's boundary dashed. Written to `out` (default: FILE_lam_star.png)."""
+    """Three panels: λ* against mass per rate (log mass; the animal delay on the top axis); λ* against delay × ω_n
+    per rate (the dimensionless delay); λ* against the control period × ω_n per mass (the dimensionless rate). The
+    linearised leg's λ* dashed. Written to `out` (default: FILE_lam_star.png)."""
     path = Path(path)
     d = read_scaling(path)
     mass, freq, duty = d["axes"]["mass_kg"], d["axes"]["freq_hz"], d["axes"]["duty"]
-    x_dimless = d["delay_omega_n"]
-    fig, (ax_m, ax_d) = plt.subplots(1, 2, figsize=(10.5, 4.2), sharey=True, constrained_layout=True)
-    colours = plt.cm.viridis(np.linspace(0, 0.9, freq.size))
+    fig, (ax_m, ax_d, ax_t) = plt.subplots(1, 3, figsize=(15.0, 4.4), sharey=True, constrained_layout=True)
+    by_rate = plt.cm.viridis(np.linspace(0, 0.9, freq.size))
+    by_mass = plt.cm.plasma(np.linspace(0, 0.85, mass.size))
     styles = ["-", ":", "-."]
     for r in range(duty.size):
+        tag = f", duty {duty[r]:.0%}" if duty.size > 1 else ""
         for c in range(freq.size):
-            label = f"{freq[c]:g} Hz" + (f", duty {duty[r]:.0%}" if duty.size > 1 else "")
             period = d["omega_n_period"][:, c, r]
-            dim_label = f"{freq[c]:g} Hz (ω_n T {period.max():.2g}–{period.min():.2g})" if mass.size > 1 else label
-            for ax, x, lab in ((ax_m, mass, label), (ax_d, x_dimless, dim_label)):
-                ax.plot(x, d["lam_star"][:, c, r], styles[r % 3], marker="o", ms=3.5, lw=1.4, color=colours[c],
-                        label=lab if r == 0 or duty.size > 1 else None)
-                ax.plot(x, d["lam_star_linear"][:, c, r], "--", lw=0.9, color=colours[c])
+            for ax, x, label in ((ax_m, mass, f"{freq[c]:g} Hz{tag}"),
+                                 (ax_d, d["delay_omega_n"], f"{freq[c]:g} Hz{tag} (ω_n T {period.max():.2g} … "
+                                                            f"{period.min():.2g})")):
+                ax.plot(x, d["lam_star"][:, c, r], styles[r % 3], marker="o", ms=3.5, lw=1.4, color=by_rate[c],
+                        label=label)
+                ax.plot(x, d["lam_star_linear"][:, c, r], "--", lw=0.9, color=by_rate[c])
+        for i in range(mass.size):
+            x = d["omega_n_period"][i, :, r]
+            ax_t.plot(x, d["lam_star"][i, :, r], styles[r % 3], marker="o", ms=3.5, lw=1.4, color=by_mass[i],
+                      label=f"{mass[i]:g} kg{tag} (τ ω_n {d['delay_omega_n'][i]:.2f})")
+            ax_t.plot(x, d["lam_star_linear"][i, :, r], "--", lw=0.9, color=by_mass[i])
     ax_m.set_xscale("log")
     ax_m.set_xlabel("robot mass M (kg)")
     ax_m.set_ylabel(r"$\lambda^*$: smallest λ from which every λ lands")
-    top = ax_m.secondary_xaxis("top", functions=(lambda m: 1e3 * LAW_COEFF_S * np.maximum(m, 1e-12) ** LAW_EXPONENT,
-                                                 lambda t: (np.maximum(t, 1e-12) / (1e3 * LAW_COEFF_S))
+    law = lambda m: 1e3 * LAW_COEFF_S * np.maximum(m, 1e-12) ** LAW_EXPONENT
+    top = ax_m.secondary_xaxis("top", functions=(law, lambda t: (np.maximum(t, 1e-12) / (1e3 * LAW_COEFF_S))
                                                  ** (1 / LAW_EXPONENT)))
-    top.set_xlabel(f"animal delay {LAW_COEFF_S:g}·M^{LAW_EXPONENT:g} (ms)", fontsize=9)
-    ax_d.set_xlabel(r"delay × $\omega_n$ (rad), $\omega_n = \sqrt{(K_{total} + mgl)/I}$")
-    for ax in (ax_m, ax_d):
+    top.set_xticks([t for t in (10, 15, 20, 30, 40, 60, 80, 100, 150) if law(mass.min()) * 0.9 <= t
+                    <= law(mass.max()) * 1.1])
+    top.xaxis.set_major_formatter(FormatStrFormatter("%g"))
+    top.xaxis.set_minor_formatter(NullFormatter())
+    top.set_xlabel(f"animal delay τ = {LAW_COEFF_S:g}·M^{LAW_EXPONENT:g} (ms)", fontsize=9)
+    ax_d.set_xlabel(r"delay × natural frequency, τ $\omega_n$ (rad); $\omega_n = \sqrt{(K_{total} + mgl)/I}$")
+    ax_t.set_xscale("log")
+    ax_t.set_xlabel(r"control period × natural frequency, $\omega_n T = \omega_n / f$")
+    for ax in (ax_m, ax_d, ax_t):
         ax.set_ylim(-0.03, 1.03)
         ax.grid(alpha=0.3)
-    ax_m.legend(fontsize=7, loc="best")
-    ax_d.legend(fontsize=7, loc="best", title="rate (control period × ω_n)", title_fontsize=7)
-    fig.suptitle(f"the geometrically scaled leg with the animal delay; solid: simulated λ* to {d['attrs']['tol']:g} "
-                 f"({int(d['attrs']['n_simulations'])} simulations), dashed: linearised leg", fontsize=9)
+    ax_m.legend(fontsize=7, loc="upper right", title="rate")
+    ax_d.legend(fontsize=7, loc="upper right", title="rate (its ω_n T over the masses)", title_fontsize=7)
+    ax_t.legend(fontsize=7, loc="upper left", title="mass (its τ ω_n)", title_fontsize=7)
+    fig.suptitle(f"the geometrically scaled leg with the animal delay: solid, λ* simulated to {d['attrs']['tol']:g} "
+                 f"({int(d['attrs']['n_simulations'])} simulations); dashed, the linearised leg's landing under the "
+                 "same viability rule", fontsize=9)
     target = Path(out) if out else path.with_name(f"{path.stem}_lam_star.png")
     target.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(target, dpi=120)
+    fig.savefig(target, dpi=110)
     plt.close(fig)
     return target
 

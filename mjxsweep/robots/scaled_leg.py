@@ -17,6 +17,9 @@ rule). B ∝ √(K I) ∝ μ s^(3/2) keeps the damping ratio. MuJoCo's constrain
 constants (solref) by s^(1/2) and the contact's impedance width (a distance) by s, so the soft foot sinks by the
 same fraction of the leg. Angles (the knee range, the spring's rest angle), friction and gravity stay.
 
+The generated file holds 6 significant digits per number (MuJoCo's XML writer), so a scaled quantity is exact to
+5e-6 relative; at 0.6 kg nothing is rounded and the model equals the shipped one bit for bit.
+
 What does NOT scale: the physics step (1 ms; delays and control periods are whole steps of it), the control rates and
 the delays themselves (the swept quantities). So a heavier leg is simulated with relatively more steps per
 oscillation, and a lighter one with fewer; `tests/test_scaling.py` checks that the λ = 1 drop keeps its peak
