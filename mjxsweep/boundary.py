@@ -38,7 +38,7 @@ from tqdm import tqdm
 from .backends import check_release, describe_devices, pick_devices, resolve_backend
 from .chunkstore import BatchStore, batch_job, batch_key
 from .config import ConfigError, SweepConfig
-from .grid import AXIS_UNITS, FlatGrid, axis_values, flat_grid
+from .grid import AXIS_UNITS, FlatGrid, axis_values, delay_steps, flat_grid
 from .metrics import STATUS_TABLE
 from .plan import make_plan
 from .robots import get_robot
@@ -86,22 +86,28 @@ class Search:
         """The searched range: λ, or whole physics steps of delay."""
         values = np.asarray(getattr(self.config, self.axis), float)
         lo, hi = float(values.min()), float(values.max())
-        if self.along == "delay":
-            dt_ms = self.config.timestep_s * 1e3
-            return float(round(lo / dt_ms)), float(round(hi / dt_ms))
+        if self.along == "delay":  # whole steps, rounded as the sweep rounds them (and warned about there)
+            lo_s, hi_s = delay_steps(np.array([lo, hi]) * 1e-3, self.config.timestep_s)
+            return float(lo_s), float(hi_s)
         return lo, hi
 
     @property
     def unit(self) -> float:
         """The lattice step, in the units of `span`: tol for λ; for the delay tol in whole physics steps (≥ 1)."""
-        return self.tol if self.along == "lam" else float(max(1, round(self.tol / (self.config.timestep_s * 1e3))))
+        return self.tol if self.along == "lam" else float(max(1, math.floor(self.tol / (self.config.timestep_s * 1e3)
+                                                                               + 1e-9)))
+
+    @property
+    def effective_tol(self) -> float:
+        """The lattice step in the axis' units as reported (λ, or ms): `tol`, or for the delay whole physics steps."""
+        return self.unit if self.along == "lam" else self.unit * self.config.timestep_s * 1e3
 
     def lattice(self) -> np.ndarray:
         """Every value the search may simulate, lo + k·unit up to hi (the last one clipped to hi): the grid at step
         `tol` that the search answers for, without simulating it."""
         lo, hi = self.span()
         n = int(math.ceil((hi - lo) / self.unit - 1e-9))
-        return np.minimum(lo + np.arange(n + 1) * self.unit, hi)
+        return np.minimum(np.round(lo + np.arange(n + 1) * self.unit, 12), hi)  # no float noise in the file
 
     def prescan_index(self) -> np.ndarray:
         """Lattice indices of the pre-scan: N evenly spaced, both ends included."""
@@ -168,7 +174,7 @@ def _simulate(search: Search, grid: FlatGrid, label: str, *, store: BatchStore |
               backend, stats: dict[str, Any]) -> np.ndarray:
     """Viable (n,) of one batch, from the store when it was finished before."""
     cfg = search.columns
-    key = batch_key(cfg, grid, resolved)
+    key = batch_key(cfg, grid, resolved)  # `resolved` names the backend and the device platform
     stored = store.get(label, key) if store is not None else None
     if stored is None:
         res = run_sweep(cfg, device=device, backend=backend, progress=False, dedupe=True, grid=grid)
@@ -189,8 +195,8 @@ def _simulate(search: Search, grid: FlatGrid, label: str, *, store: BatchStore |
 
 
 def rounds(search: Search, viable_of) -> Iterator[dict[str, np.ndarray]]:
-    """The search as a generator of its state after the pre-scan and after each bisection round: `viable_of(label,
-    cols, values)` simulates a batch. Brackets are pairs of lattice indices (lo < hi) with the verdict at lo; a round
+    """The search as a generator of its state after the pre-scan and after each bisection round (one dict, updated
+    in place between yields): `viable_of(label, cols, values)` simulates a batch. Brackets are pairs of lattice indices (lo < hi) with the verdict at lo; a round
     simulates the middle of every bracket wider than one lattice step. The state: per bracket its column, its rank
     among the column's transitions, its ends and the verdict at lo; and the pre-scan's verdicts (n_cols, n_values).
     """
@@ -245,13 +251,14 @@ def search_boundary(search: Search, *, device: str | None = None, backend: str |
     """Run the search; returns the boundary (column-shaped arrays) and the statistics of the work."""
     devs = pick_devices(device)
     resolved = resolve_backend(backend, devs[0])
+    keyed = f"{resolved}@{devs[0].platform}"
     columns = flat_grid(search.columns)
     stats: dict[str, Any] = {"n_simulations": 0, "n_configurations": 0, "compile_s": 0.0, "run_s": 0.0,
                              "reused_batches": 0, "batches": [], "device": describe_devices(devs)}
     t0 = time.perf_counter()
 
     def viable_of(label, cols, values):
-        return _simulate(search, _batch(search, columns, cols, values), label, store=store, resolved=resolved,
+        return _simulate(search, _batch(search, columns, cols, values), label, store=store, resolved=keyed,
                          device=device, backend=backend, stats=stats)
 
     state = None
@@ -317,7 +324,8 @@ def write_boundary(path: str | os.PathLike, result: dict[str, Any], attrs: dict[
             ds.dims[len(axes)].attach_scale(last)
             ds.dims[len(axes)].label = last.name.lstrip("/")
 
-    all_attrs = {"along": search.along, "column_dims": list(axes), "tol": search.tol, "prescan": search.prescan,
+    all_attrs = {"along": search.along, "column_dims": list(axes), "tol": search.effective_tol,
+                 "tol_requested": search.tol, "prescan": search.prescan,
                  "n_simulations": s["n_simulations"], "n_configurations": s["n_configurations"],
                  "n_rounds": s["n_rounds"], "grid_equivalent": search.grid_equivalent, "device": result["device"],
                  "backend": result["backend"], "robot": search.config.robot,
@@ -359,13 +367,13 @@ def dry_run(search: Search, *, device: str | None = None, backend: str = "auto")
     unit = "" if search.along == "lam" else " ms"
     return "\n".join([
         f"robot       {robot.name}; along {search.along} over {search.span()[0]:g} .. {search.span()[1]:g}"
-        + (" physics steps" if search.along == "delay" else "") + f", tol {search.tol:g}{unit}",
+        + (" physics steps" if search.along == "delay" else "") + f", tol {search.effective_tol:g}{unit}",
         f"columns     {' x '.join(map(str, search.column_shape))} ({', '.join(search.column_dims)}) = "
         f"{search.n_columns}",
         f"pre-scan    {values.size} values x {search.n_columns} columns = {cols.size} configurations, {n_pre} "
         f"simulations (after dedupe, with {plan.n_refs} λ = 1 references)",
         f"bisection   {search.n_rounds} rounds; ≈ {n_bis} simulations if every column has one transition",
-        f"total       ≈ {total} simulations; a grid at step {search.tol:g}{unit} would need "
+        f"total       ≈ {total} simulations; a grid at step {search.effective_tol:g}{unit} would need "
         f"{search.grid_equivalent} (≈ {search.grid_equivalent / max(total, 1):.0f}x more)",
         f"device      {describe_devices(devs)}, backend {resolved}",
         f"estimate    ≈ {total * cfg.n_steps / rate:.1f} s of simulation at {rate:.3g} configuration-steps/s (the "
@@ -382,7 +390,7 @@ def format_summary(result: dict[str, Any]) -> str:
         f"columns     {' x '.join(map(str, search.column_shape))} ({', '.join(search.column_dims)}) = {search.n_columns}",
         f"device      {result['device']}, backend {result['backend']}",
         f"work        {s['n_simulations']} simulations ({s['n_configurations']} configurations) in 1 pre-scan + "
-        f"{s['n_rounds']} rounds; a grid at step {search.tol:g}{unit} needs {search.grid_equivalent} "
+        f"{s['n_rounds']} rounds; a grid at step {search.effective_tol:g}{unit} needs {search.grid_equivalent} "
         f"({search.grid_equivalent / max(s['n_simulations'], 1):.0f}x more)"
         + (f"; {s['reused_batches']} batches reused" if s["reused_batches"] else ""),
         f"time        compile {s['compile_s']:.2f} s, run {s['run_s']:.2f} s, wall {s['wall_s']:.2f} s",

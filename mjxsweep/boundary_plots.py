@@ -145,5 +145,10 @@ def plot_boundary_file(path: str | Path, out_dir: str | Path | None = None, over
     if sweep is not None and len(sweep["axes"]) != 4:
         raise ConfigError(f"over: {over} has swept model axes ({', '.join(sweep['axes'])}); give a sweep over λ, "
                           "delay, rate and duty only")
+    if sweep is not None:
+        for k in ("freq_hz", "duty"):
+            if not all(np.isclose(sweep["axes"][k], v, rtol=1e-6).any() for v in data["axes"][k]):
+                raise ConfigError(f"over: {over} lacks some of the boundary file's {k} values "
+                                  f"({data['axes'][k].tolist()}); give a sweep of the same rates and duties")
     return [plot_boundary_curves(data, out_dir / f"{path.stem}_curves.png", analytic),
             plot_boundary_panels(data, out_dir / f"{path.stem}_panels.png", analytic, sweep)]

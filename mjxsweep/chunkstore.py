@@ -311,6 +311,8 @@ class BatchStore:
         return None
 
     def put(self, label: str, key: str, arrays: dict[str, np.ndarray]) -> None:
+        if not BATCH.match(f"{label}.{key}.{'0' * 16}.npz"):
+            raise ValueError(f"batch label {label!r} or key {key!r} would not be found again")
         data, sha = npz_bytes(arrays)
         atomic_write(self.dir, f"{label}.{key}.{sha}.npz", data)
 

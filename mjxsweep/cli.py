@@ -25,7 +25,7 @@ from .boundary_plots import plot_boundary_file
 from .calibration import calibrate_rest_angle
 from .chunkstore import partial_dir
 from .cases import format_case_table, load_cases, run_cases
-from .identify import best_combinations, load_spec, run_identification, summary
+from .identify import best_combinations, check_map_axes, load_spec, run_identification, summary
 from .compare import format_table as format_compare, run_compare, source_mode
 from .config import MODEL_AXES, PRESETS, ConfigError, MjxsweepError, load_toml, parse_spec
 from .grid import flat_grid
@@ -190,13 +190,12 @@ def cmd_quadruped(args: argparse.Namespace) -> int:
 
 
 def cmd_identify(args: argparse.Namespace) -> int:
-    check_writable(Path(args.out), force=args.force)
+    check_writable(Path(args.out), force=args.force or args.resume)
     models = [str(Path(m).resolve()) if Path(m).is_file() else m for m in args.models.split(",")] if args.models \
         else None  # a path from here, else a shipped name
     spec = load_spec(args.spec, duration_s=args.duration, models=models)  # validated before anything compiles
     map_axes = tuple(args.map.split(",")) if args.map else None
-    if map_axes is not None and len(map_axes) != 2:
-        raise ConfigError(f"map: {args.map!r} needs two unknowns, e.g. active_kd_nms,knee_damping_nms")
+    check_map_axes(spec, map_axes)
     print(f"identify: {spec.n_combinations} combinations x {len(spec.cases.cases)} cases = "
           f"{spec.n_combinations * len(spec.cases.cases)} drops of {spec.duration_s:g} s", flush=True)
     _setup_jax(args.device)

@@ -205,7 +205,8 @@ def identify(spec: IdentSpec, *, device: str | None = None, backend: str | None 
     cols = combination_columns(spec)
     timings: dict[str, float] = {"compile_s": 0.0, "run_s": 0.0, "reused_blocks": 0}
     t0, devices = time.perf_counter(), []
-    resolved = resolve_backend(backend, pick_devices(device)[0])
+    dev = pick_devices(device)[0]
+    resolved = f"{resolve_backend(backend, dev)}@{dev.platform}"  # the stored blocks' key: backend and platform
     for i, model in enumerate(spec.models):
         for j, crit in enumerate(spec.criteria):
             cfg = quad_config(spec, model, crit)
@@ -323,6 +324,15 @@ def admissible_mask(spec: IdentSpec, result: dict[str, Any]) -> np.ndarray:
 
 
 # ------------------------------------------------------------------------------------------------ the analysis
+
+
+def check_map_axes(spec: IdentSpec, axes: tuple[str, str] | None) -> None:
+    """The agreement map's two unknowns: two different axes of the identification (checked before anything runs)."""
+    if axes is None:
+        return
+    names = axis_names(spec)[2:]
+    if len(axes) != 2 or axes[0] == axes[1] or not set(axes) <= set(names):
+        raise ConfigError(f"map: {','.join(axes)!r} must name two different unknowns of {', '.join(names)}")
 
 
 def axis_names(spec: IdentSpec) -> list[str]:
@@ -552,8 +562,9 @@ def run_identification(spec: IdentSpec | str | os.PathLike | None = None,
     OUT.lock keeps a second process off the same output.
     """
     spec = spec if isinstance(spec, IdentSpec) else load_spec(spec)
+    check_map_axes(spec, map_axes)
     out = Path(out_path)
-    check_writable(out, force=force)
+    check_writable(out, force=force or resume)
     with batch_job(out, resume=resume, force=force, what="identification") as store:
         started = now()
         result = identify(spec, device=device, backend=backend, progress=progress, leg=leg, store=store)

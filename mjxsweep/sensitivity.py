@@ -41,11 +41,12 @@ def alternatives(config: SweepConfig, *, calibrate: bool = True) -> list[Alterna
     """The baseline and each alternative reading of the paper (module docstring), for `config`'s leg."""
     step, _ = touchdown(config)
     t_td = step * config.timestep_s
-    out = [Alternative("baseline (ours)", {}),
-           Alternative("settling band ±5 %", {"settle_band": 0.05}),
-           Alternative("settling band ±10 %", {"settle_band": 0.10}),
-           Alternative(f"settling timed from touchdown (+{t_td * 1e3:.0f} ms)",
-                       {"max_settling_s": config.max_settling_s + t_td})]
+    out = [Alternative("baseline (ours)", {})]
+    if config.settle_band_m == 0:  # the relative band (an absolute one is the user's own choice)
+        out += [Alternative("settling band ±5 %", {"settle_band": 0.05}),
+                Alternative("settling band ±10 %", {"settle_band": 0.10})]
+    out.append(Alternative(f"settling timed from touchdown (+{t_td * 1e3:.0f} ms)",
+                           {"max_settling_s": config.max_settling_s + t_td}))
     if calibrate:
         q_d = calibrate_rest_angle(0.10, config, reading="touchdown")["knee_rest_deg"]
         out.append(Alternative(f"10 % compression of the touchdown length (q_d {q_d:.2f}°)", {"knee_rest_deg": q_d}))
@@ -59,11 +60,13 @@ def _claim_details(viable: np.ndarray, cfg: SweepConfig) -> dict[str, Any]:
     highest rate (and every longer delay too), and the smallest λ from which every λ lands at every delay ≤ 60 ms."""
     lam, delay, freq = (np.asarray(getattr(cfg, k), float) for k in ("lam", "delay_ms", "freq_hz"))
     claims = leg_claims(viable, lam, delay, freq)
+    li, di = np.argsort(lam), np.argsort(delay)  # the axes need not be given in order
+    lam, delay, viable = lam[li], delay[di], viable[li][:, di]
     top = int(np.argmax(freq))
     fails = ~viable[np.argmin(lam), :, top, :].any(axis=-1) if (lam == 0).any() else np.zeros(delay.size, bool)
     tail = np.logical_and.accumulate(fails[::-1])[::-1]  # fails at this delay and every longer one
     early = delay <= 60 + 1e-9
-    ok = viable[:, early].reshape(lam.size, -1).all(axis=1)
+    ok = viable[:, early].reshape(lam.size, -1).all(axis=1) if early.any() else np.zeros(lam.size, bool)
     above = np.logical_and.accumulate(ok[::-1])[::-1]
     return {**claims, "active_fails_from_ms": float(delay[np.argmax(tail)]) if tail.any() else None,
             "lam_lands_to_60ms": float(lam[np.argmax(above)]) if above.any() else None}

@@ -51,6 +51,7 @@ def test_bisection_brackets_every_transition_the_prescan_sees():
     assert found["up"][2, :3].tolist() == [1, 0, 1] and found["up"][0, 0] == 1
     assert [label for label, _ in calls] == ["prescan"] + [f"round-{r}" for r in range(1, 8)]  # 100 -> 1 step
     assert search.n_rounds == 7 and search.grid_equivalent == 4 * 1001
+    assert (search.lattice() == np.round(search.lattice(), 3)).all()  # lattice values without float noise
     assert calls[0][1] == 44 and all(n == 4 for _, n in calls[1:])  # one batch per round, every bracket in it
 
 
@@ -58,6 +59,8 @@ def test_delay_search_is_in_whole_physics_steps():
     cfg = robot_config({"lam": [0.0, 0.5], "delay_ms": [0.0, 70.0], "freq_hz": [1000.0], "duty": [1.0]}, "leg")
     search = make_search(cfg, along="delay", tol=0.1, prescan=8)  # below one step: one step
     assert search.unit == 1.0 and search.lattice().size == 71
+    assert make_search(cfg, along="delay", tol=2.6).unit == 2.0  # never coarser than asked
+    assert make_search(cfg, along="delay", tol=2.6).effective_tol == 2.0
     limit = {0: 23, 1: 47}  # lands for delay steps <= limit
     found, _ = synthetic(search, lambda c, v: v <= limit[c])
     assert found["star"].tolist() == [23.0, 47.0]  # exact, in steps (1 ms)

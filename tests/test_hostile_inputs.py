@@ -22,6 +22,8 @@ CASES = [  # (subcommand and flags, a fragment the one line must contain)
     (["sweep", "--out", "{tmp}", *TINY], "is a directory"),
     (["sweep", "--config", "{tmp}/missing.toml"], "does not exist"),
     (["sweep", "--out", "{tmp}/good.h5", *TINY], "already exists"),
+    (["identify", "--out", "{tmp}/i.h5", "--map", "active_kd_nms,active_kd_nms"], "two different unknowns"),
+    (["identify", "--out", "{tmp}/i.h5", "--map", "active_kd_nms,colour"], "two different unknowns"),
     (["boundary", "--tol", "0", "--dry-run"], "tol: 0.0 is out of range"),
     (["boundary", "--tol", "nan", "--dry-run"], "tol: nan is out of range"),
     (["boundary", "--prescan", "1", "--dry-run"], "prescan: 1 is out of range"),
