@@ -36,13 +36,13 @@ import numpy as np
 from tqdm import tqdm
 
 from .backends import check_release, describe_devices, pick_devices, resolve_backend
-from .chunkstore import BatchStore, batch_job, batch_key
+from .chunkstore import BatchStore, batch_job_to_file, batch_key
 from .config import ConfigError, SweepConfig
 from .grid import AXIS_UNITS, FlatGrid, axis_values, delay_steps, flat_grid
 from .metrics import STATUS_TABLE
 from .plan import make_plan
 from .robots import get_robot
-from .storage import StorageError, check_writable, config_digest, now, write_gridded
+from .storage import StorageError, config_digest, write_gridded
 from .sweep import ESTIMATED_THROUGHPUT, run_sweep
 
 FORMAT = "mjxsweep.boundary/1"
@@ -339,13 +339,9 @@ def write_boundary(path: str | os.PathLike, result: dict[str, Any], attrs: dict[
 def run_boundary(search: Search, out_path: str | os.PathLike, *, device=None, backend="auto", progress=True,
                  force=False, resume=False) -> dict[str, Any]:
     """Search and write the file; finished batches are kept in OUT.partial/ until then (--resume reuses them)."""
-    out = Path(out_path)
-    check_writable(out, force=force or resume)
-    with batch_job(out, resume=resume, force=force, what="boundary search") as store:
-        started = now()
-        result = search_boundary(search, device=device, backend=backend, progress=progress, store=store)
-        result["path"] = str(write_boundary(out, result, {"start_time": started}))
-    return result
+    return batch_job_to_file(Path(out_path), resume=resume, force=force, what="boundary search", write=write_boundary,
+                             compute=lambda store: search_boundary(search, device=device, backend=backend,
+                                                                   progress=progress, store=store))
 
 
 def dry_run(search: Search, *, device: str | None = None, backend: str = "auto") -> str:

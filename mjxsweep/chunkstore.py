@@ -35,7 +35,7 @@ import numpy as np
 from .config import SweepConfig
 from .grid import FlatGrid, shard_range
 from .robots import Robot, get_robot
-from .storage import StorageError, config_digest, now, versions, write_results, write_shard_file
+from .storage import StorageError, check_writable, config_digest, now, versions, write_results, write_shard_file
 
 META = "meta.json"
 CHUNK = re.compile(r"^chunk-(\d+)-(\d+)\.([0-9a-f]{16})\.npz$")
@@ -339,3 +339,15 @@ def batch_job(out: Path, *, resume: bool, force: bool, what: str) -> Iterator[Ba
         shutil.rmtree(folder)
     finally:
         lock.release()
+
+
+def batch_job_to_file(out: Path, *, resume: bool, force: bool, what: str, compute, write) -> dict[str, Any]:
+    """A batch job that ends in one file: `compute(store)` -> result dict, then `write(out, result, attrs)` inside
+    the job (so a failed write keeps the batches for --resume); the result gains `path`."""
+    out = Path(out)
+    check_writable(out, force=force or resume)
+    with batch_job(out, resume=resume, force=force, what=what) as store:
+        started = now()
+        result = compute(store)
+        result["path"] = str(write(out, result, {"start_time": started}))
+    return result

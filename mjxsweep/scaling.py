@@ -26,7 +26,7 @@ from matplotlib.ticker import FormatStrFormatter, NullFormatter
 from tqdm import tqdm
 
 from .boundary import make_search, search_boundary
-from .chunkstore import BatchStore, batch_job
+from .chunkstore import BatchStore, batch_job_to_file
 from .config import ConfigError, SweepConfig, parse_spec
 from .grid import AXIS_UNITS, axis_values
 from .link import analytic_viable, leg_pendulum
@@ -34,7 +34,7 @@ from .metrics import STATUS_TABLE
 from .plots import plt
 from .robots import get_robot, robot_config
 from .robots.scaled_leg import MASS_RANGE_KG, REFERENCE_MASS_KG, check_mass, scaled_leg
-from .storage import StorageError, check_writable, now, write_gridded
+from .storage import StorageError, write_gridded
 
 LAW_COEFF_S = 0.031  # s at 1 kg
 LAW_EXPONENT = 0.21
@@ -269,13 +269,9 @@ def write_scaling(path: str | os.PathLike, result: dict[str, Any], attrs: dict[s
 def run_scaling(spec: dict[str, Any], out_path: str | os.PathLike, *, device=None, backend="auto", progress=True,
                 force=False, resume=False) -> dict[str, Any]:
     """Search every mass and write the file; finished batches are kept in OUT.partial/ until then (--resume)."""
-    out = Path(out_path)
-    check_writable(out, force=force or resume)
-    with batch_job(out, resume=resume, force=force, what="scaling sweep") as store:
-        started = now()
-        result = scaling_search(spec, device=device, backend=backend, progress=progress, store=store)
-        result["path"] = str(write_scaling(out, result, {"start_time": started}))
-    return result
+    return batch_job_to_file(Path(out_path), resume=resume, force=force, what="scaling sweep", write=write_scaling,
+                             compute=lambda store: scaling_search(spec, device=device, backend=backend,
+                                                                  progress=progress, store=store))
 
 
 def read_scaling(path: str | os.PathLike) -> dict[str, Any]:
