@@ -12,13 +12,13 @@ import json
 import numpy as np
 
 from mjxsweep.boundary import read_boundary
+from mjxsweep.claims import lowest_from_which_all
 from mjxsweep.storage import read_results
 
 
 def grid_star(lam: np.ndarray, viable: np.ndarray) -> np.ndarray:
     """The smallest grid λ from which every grid λ lands ((lam, ...) viable), NaN where λ = 1 fails."""
-    above = np.flip(np.logical_and.accumulate(np.flip(viable, 0), 0), 0)
-    return np.where(above.any(0), lam[np.argmax(above, 0)], np.nan)
+    return lowest_from_which_all(lam, viable)
 
 
 def compare(boundary_path: str, sweep_path: str) -> dict:

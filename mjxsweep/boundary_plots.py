@@ -11,6 +11,7 @@ from typing import Any
 import numpy as np
 
 from .boundary import read_boundary
+from .claims import lowest_from_which_all
 from .config import ConfigError
 from .link import analytic_stable
 from .plots import spread, draw_map, plt
@@ -32,9 +33,7 @@ def analytic_star(data: dict[str, Any]) -> np.ndarray | None:
         if data["along"] == "lam":
             lam = np.linspace(0.0, 1.0, FINE)
             ok = analytic_stable({"axes": {"lam": lam, **axes}, "config": cfg})  # (lam, delay, freq, duty)
-            above = np.flip(np.logical_and.accumulate(np.flip(ok, 0), 0), 0)  # every λ at or above is stable
-            first = np.argmax(above, axis=0)
-            return np.where(above.any(axis=0), lam[first], np.nan)
+            return lowest_from_which_all(lam, ok)  # every λ at or above is stable
         dt = cfg["timestep_s"]
         hi = float(np.nanmax(np.r_[data["hi"].ravel(), data["star"].ravel(), max(cfg["delay_ms"]) * 1e-3]))
         delay = np.arange(0, int(round(hi / dt)) + 1) * dt

@@ -27,6 +27,7 @@ from tqdm import tqdm
 
 from .boundary import make_search, search_boundary
 from .chunkstore import BatchStore, batch_job_to_file
+from .claims import lowest_from_which_all
 from .config import ConfigError, SweepConfig, parse_spec
 from .grid import AXIS_UNITS, axis_values
 from .link import analytic_viable, leg_pendulum
@@ -175,8 +176,7 @@ def linear_lam_star(config: SweepConfig) -> np.ndarray:
     axes = axis_values(config)
     ok = analytic_viable({"axes": {"lam": lam, "delay_s": axes["delay_s"], "freq_hz": axes["freq_hz"],
                                    "duty": axes["duty"]}, "config": config.to_dict()}, "response")[:, 0]
-    above = np.flip(np.logical_and.accumulate(np.flip(ok, 0), 0), 0)  # (lam, freq, duty): every λ at or above lands
-    return np.where(above.any(axis=0), lam[np.argmax(above, axis=0)], np.nan)
+    return lowest_from_which_all(lam, ok)  # (freq, duty): every λ at or above lands
 
 
 def scaling_search(spec: dict[str, Any], *, device: str | None = None, backend: str | None = "auto",

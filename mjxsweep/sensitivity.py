@@ -24,7 +24,7 @@ from typing import Any
 import numpy as np
 
 from .calibration import calibrate_rest_angle
-from .claims import leg_claims
+from .claims import leg_claims, lowest_from_which_all
 from .config import ConfigError, SweepConfig
 from .link import touchdown
 from .robots import robot_config
@@ -64,12 +64,11 @@ def _claim_details(viable: np.ndarray, cfg: SweepConfig) -> dict[str, Any]:
     lam, delay, viable = lam[li], delay[di], viable[li][:, di]
     top = int(np.argmax(freq))
     fails = ~viable[np.argmin(lam), :, top, :].any(axis=-1) if (lam == 0).any() else np.zeros(delay.size, bool)
-    tail = np.logical_and.accumulate(fails[::-1])[::-1]  # fails at this delay and every longer one
     early = delay <= 60 + 1e-9
     ok = viable[:, early].reshape(lam.size, -1).all(axis=1) if early.any() else np.zeros(lam.size, bool)
-    above = np.logical_and.accumulate(ok[::-1])[::-1]
-    return {**claims, "active_fails_from_ms": float(delay[np.argmax(tail)]) if tail.any() else None,
-            "lam_lands_to_60ms": float(lam[np.argmax(above)]) if above.any() else None}
+    plain = lambda v: None if np.isnan(v) else float(v)
+    return {**claims, "active_fails_from_ms": plain(lowest_from_which_all(delay, fails)),  # and every longer delay
+            "lam_lands_to_60ms": plain(lowest_from_which_all(lam, ok))}
 
 
 def run_sensitivity(config: SweepConfig, alts: list[Alternative] | None = None, *, device=None, backend="auto",
