@@ -374,10 +374,21 @@ def summary(result: dict[str, Any]) -> dict[str, Any]:
                 components.append({"model": labels["model"][i], "criterion": labels["criterion"][j],
                                    "size": int(where.shape[0]), "span": span})
     components.sort(key=lambda c: -c["size"])
-    return {"n_combinations": int(n.size), "n_cases": int(result["viable"].shape[-1]), "n_reported": full,
+    return {**case_pairs(result), "n_combinations": int(n.size), "n_cases": int(result["viable"].shape[-1]), "n_reported": full,
             "histogram": hist, "n_full": int(exact.sum()), "n_full_admissible": int((exact & (adm == 1)).sum()),
             "best": int(n.max()), "best_admissible": int(n[adm == 1].max()) if (adm == 1).any() else None,
             "per_axis": per_axis, "components": components[:10], "n_components": len(components)}
+
+
+def case_pairs(result: dict[str, Any]) -> dict[str, Any]:
+    """Which of the paper's outcomes the swept models reproduce together: `pairs[i][j]` counts the combinations that
+    agree on both case i and case j (the diagonal: on case i), and `best_given[i]` is the most cases any combination
+    agreeing on case i agrees in. An outcome that no combination reproduces together with another has a 0 there."""
+    agree = result["agrees"].reshape(-1, result["agrees"].shape[-1]) == 1
+    n = result["n_agree"].reshape(-1)
+    pairs = agree.T.astype(np.int64) @ agree.astype(np.int64)
+    best = [int(n[agree[:, i]].max()) if agree[:, i].any() else None for i in range(agree.shape[1])]
+    return {"cases": [c.case for c in result["spec"].cases.cases], "pairs": pairs.tolist(), "best_given": best}
 
 
 def best_combinations(result: dict[str, Any], limit: int = 10, admissible_only: bool = False) -> list[dict[str, Any]]:
@@ -421,6 +432,12 @@ def format_report(result: dict[str, Any]) -> str:
     for name, d in s["per_axis"].items():
         for v, b, f, fa in zip(d["values"], d["best"], d["n_full"], d["n_full_admissible"]):
             lines.append(f"| {name} | {v} | {b} | {f} | {fa} |")
+    lines += ["", "combinations agreeing on both cases (row, column; the diagonal: on that case) and the most cases a "
+              "combination agreeing on the row's case agrees in:", "",
+              "| case | " + " | ".join(str(c) for c in s["cases"]) + " | best given it |",
+              "| --- " * (len(s["cases"]) + 2) + "|"]
+    for c, row, b in zip(s["cases"], s["pairs"], s["best_given"]):
+        lines.append(f"| {c} | " + " | ".join(str(v) for v in row) + f" | {'-' if b is None else b} |")
     lines += ["", f"connected sets of full agreement: {s['n_components']}"]
     for c in s["components"][:5]:
         lines.append(f"- {c['model']}, {c['criterion']} criterion: {c['size']} combinations spanning "

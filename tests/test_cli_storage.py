@@ -160,7 +160,7 @@ def assert_same_file(a_path, b_path):
         np.testing.assert_array_equal(a["trajectories/hip_height_m"][...], b["trajectories/hip_height_m"][...])
 
 
-@pytest.mark.parametrize("robot", ["leg", "quadruped"])
+@pytest.mark.parametrize("robot", ["leg", pytest.param("quadruped", marks=pytest.mark.slow)])  # one pipeline: the leg
 def test_resume_after_a_kill_gives_an_identical_file(robot, tmp_path):
     grid = TINY if robot == "leg" else ["--model", "quadruped", "--lam", "0,1", "--delay-ms", "0,20", "--freq-hz",
                                         "100,1000", "--duty", "1", "--duration", "0.6"]

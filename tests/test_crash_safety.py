@@ -70,14 +70,19 @@ def reference_file(tmp_path_factory):
 REF_WALL_S: list[float] = []
 
 
-@pytest.mark.parametrize("trials", [10, pytest.param(100, marks=pytest.mark.slow)])
+SLOW = pytest.mark.slow  # the same fault again, at more instants or by another signal (python -m pytest -m slow)
+
+
+@pytest.mark.parametrize("trials", [4, pytest.param(10, marks=SLOW), pytest.param(100, marks=SLOW)])
 def test_sigkill_at_random_instants_always_resumes_to_the_same_file(reference_file, tmp_path, trials):
     rng = random.Random(trials)
     outcomes = []
     for trial in range(trials):
         out = tmp_path / f"t{trial}.h5"
         proc = start(*GRID, "--out", str(out))
-        time.sleep(rng.uniform(0.25, 1.05) * REF_WALL_S[0])  # from the imports to past the end of the run
+        # one random instant in each of `trials` equal slices of the span from the imports to past the end of the
+        # run, so that even a few trials kill before, during and after the chunks
+        time.sleep((0.25 + 0.8 * (trial + rng.random()) / trials) * REF_WALL_S[0])
         proc.send_signal(signal.SIGKILL)
         proc.wait()
         outcomes.append("finished" if out.exists() and not partial(out).exists() else
@@ -89,7 +94,7 @@ def test_sigkill_at_random_instants_always_resumes_to_the_same_file(reference_fi
 
 
 @pytest.mark.skipif(not KILL_DURING_WRITE.is_file(), reason="../shared/tools/kill-during-write is not here")
-@pytest.mark.parametrize("nth", [1, 3])
+@pytest.mark.parametrize("nth", [1, pytest.param(3, marks=SLOW)])
 def test_sigkill_right_at_a_write_loses_at_most_that_chunk(reference_file, tmp_path, nth):
     out = tmp_path / "x.h5"
     proc = subprocess.run([sys.executable, str(KILL_DURING_WRITE), str(partial(out)), str(nth), "--", sys.executable,
@@ -152,7 +157,8 @@ def test_a_partial_is_never_dropped_without_resume_or_force(tmp_path):
     assert "is complete; nothing to do" in done.stdout
 
 
-@pytest.mark.parametrize("sig,code", [(signal.SIGTERM, 143), (signal.SIGHUP, 129), (signal.SIGINT, 130)])
+@pytest.mark.parametrize("sig,code", [(signal.SIGTERM, 143), pytest.param(signal.SIGHUP, 129, marks=SLOW),
+                                      pytest.param(signal.SIGINT, 130, marks=SLOW)])
 def test_signals_stop_the_sweep_keep_what_is_done_and_say_how_to_resume(reference_file, tmp_path, sig, code):
     out = tmp_path / "x.h5"
     proc = start(*GRID, "--out", str(out))
@@ -192,7 +198,7 @@ def test_a_full_disk_is_one_line_and_a_resume_finishes(reference_file, small_dis
     same_results(reference_file, out)
 
 
-@pytest.mark.parametrize("after_s", [0.5, 1.5, 3.0])
+@pytest.mark.parametrize("after_s", [pytest.param(0.5, marks=SLOW), 1.5, pytest.param(3.0, marks=SLOW)])
 def test_an_early_sigint_is_never_swallowed(tmp_path, after_s):
     """SIGINT during the imports, the backend start or the compile: the sweep stops (exit 130), it never runs on to
     a finished file and exit 0."""

@@ -15,7 +15,8 @@ import pytest
 
 from mjxsweep.config import ConfigError
 from mjxsweep.grid import points
-from mjxsweep.identify import CRITERIA, combination_columns, load_spec, run_identification, summary
+from mjxsweep.identify import (CRITERIA, case_pairs, combination_columns, format_report, load_spec, run_identification,
+                               summary)
 from mjxsweep.robots import robot_config
 from mjxsweep.sweep import run_sweep
 
@@ -93,6 +94,23 @@ def test_identification_recovers_the_planted_model(planted):
     s = summary(result)
     assert s["n_full"] == full.shape[0] and s["best"] == len(CASES)
     assert s["per_axis"]["knee_damping_nms"]["n_full"][1] == s["n_full"]
+
+
+def test_case_pairs_count_joint_agreement(planted):
+    spec, result, _ = planted
+    rng = np.random.default_rng(0)
+    agrees = rng.integers(0, 2, size=result["agrees"].shape).astype(np.int8)
+    agrees[..., 1] = 1 - agrees[..., 0]  # cases 1 and 2 never agree together
+    fake = {**result, "agrees": agrees, "n_agree": (agrees == 1).sum(-1)}
+    p = case_pairs(fake)
+    flat = agrees.reshape(-1, len(CASES))
+    for i in range(len(CASES)):
+        rows = [r for r in flat if r[i] == 1]
+        assert p["best_given"][i] == max(int(r.sum()) for r in rows)
+        for j in range(len(CASES)):
+            assert p["pairs"][i][j] == sum(1 for r in rows if r[j] == 1)
+    assert p["pairs"][0][1] == 0 and p["cases"] == [c for c, *_ in CASES]
+    assert "best given it" in format_report(result)
 
 
 def test_identification_file_and_leg_check(planted):
