@@ -156,8 +156,12 @@ def parse_cases(data: dict[str, Any], path: str = "") -> CaseFile:
 
 
 def load_cases(path: str | Path | None = None) -> CaseFile:
-    """Read and validate a case file (default: the shipped paper cases)."""
+    """Read and validate a case file (default: the shipped paper cases). A bare name that is not a file here but is
+    one of the shipped case files (e.g. quadruped_cases_identified.toml) means that one."""
     path = Path(path) if path else default_cases_path()
+    shipped = default_cases_path().with_name(path.name)
+    if not path.exists() and path.name == str(path) and shipped.is_file():
+        path = shipped
     data = read_toml(path, "cases")
     settings = data.get("settings")
     if isinstance(settings, dict) and settings.get("model") and not Path(settings["model"]).is_absolute():

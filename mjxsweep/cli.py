@@ -405,7 +405,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_sensitivity)
     p = sub.add_parser("quadruped", help="the paper's seven quadruped drop cases (verdicts vs the paper, figures, "
                        "snapshots)", formatter_class=_Help)
-    p.add_argument("--cases", metavar="FILE", help="case file (TOML; default: the shipped quadruped_cases.toml)")
+    p.add_argument("--cases", metavar="FILE", help="case file (TOML; default: the shipped quadruped_cases.toml; "
+                   "the shipped quadruped_cases_identified.toml is the identified model, "
+                   "docs/quadruped_identification.md)")
     p.add_argument("--out", default="outputs/quadruped_cases.h5", help="HDF5 output path; figures go next to it")
     p.add_argument("--no-images", action="store_true", help="skip the offscreen-rendered snapshots")
     p.add_argument("--force", action="store_true", help="overwrite an existing output file")

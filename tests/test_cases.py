@@ -11,6 +11,7 @@ from mjxsweep import cases
 from mjxsweep.calibration import drop_reference
 from mjxsweep.cases import default_cases_path, load_cases, parse_cases, read_cases_file
 from mjxsweep.config import ConfigError
+from mjxsweep.identify import load_spec
 from mjxsweep.robots import get_robot, robot_config
 
 STANDING_KNEE_DEG = 30.20  # the λ = 1 single leg's standing knee flexion, the quadruped's calibration target
@@ -65,6 +66,21 @@ def test_shipped_case_file_has_the_papers_seven_cases():
     assert [(c.k_total, c.lam, c.freq_hz, c.delay_ms, c.drop_height_m) for c in cf.cases][4] == (2.5076, 0.67, 200, 27, 1.0)
     assert all(c.duty == 1.0 for c in cf.cases)
     assert cf.config.duration_s == 10.0 and cf.snapshot_s == (0.0, 4.0, 10.0) and cf.config.robot == "quadruped"
+
+
+def test_identified_case_file_differs_only_in_the_identified_options():
+    """quadruped_cases_identified.toml: the same cases and criteria as the shipped file; only the options the
+    identification chose differ, each a value of the shipped identification grid (docs/quadruped_identification.md)."""
+    shipped = load_cases()
+    ident = load_cases("quadruped_cases_identified.toml")  # a shipped name
+    assert ident.cases == shipped.cases and ident.snapshot_s == shipped.snapshot_s
+    a, b = shipped.config.to_dict(), ident.config.to_dict()
+    changed = {k for k in a if a[k] != b[k]}
+    assert changed == {"model", "active_kd_nms", "spring_one_way", "hip_servo_kp", "floor_restitution"}, changed
+    grid = load_spec()
+    for k in changed - {"model"}:
+        assert b[k][0] in grid.options[k], k
+    assert Path(b["model"]).name in {Path(m).name for m in grid.models}
 
 
 def _raw():
