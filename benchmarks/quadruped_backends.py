@@ -14,6 +14,10 @@ import numpy as np
 from mjxsweep.cases import load_cases, simulate_cases
 
 
+def verdict(viable) -> str:
+    return "success" if viable else "failure"
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("cases", nargs="?", default=None, help="case file (default: the shipped quadruped_cases.toml)")
@@ -29,7 +33,6 @@ def main() -> None:
         m, n = runs["mjx"]["metrics"], runs["native"]["metrics"]
         dh = np.abs(runs["mjx"]["base_height_m"][i] - runs["native"]["base_height_m"][i])
         over = np.flatnonzero(dh > 1e-3)
-        verdict = lambda v: "success" if v else "failure"
         print(f"| {c.case} | {verdict(m['viable'][i])} | {m['settling_time_s'][i]:.2f} | {verdict(n['viable'][i])} "
               f"| {n['settling_time_s'][i]:.2f} | {dh.max() * 1e3:.2f} | "
               f"{'-' if over.size == 0 else format(over[0] * dt, '.3f')} |")

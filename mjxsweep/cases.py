@@ -16,7 +16,6 @@ import subprocess
 import sys
 import tempfile
 import time
-from importlib import resources
 from pathlib import Path
 from typing import Any
 
@@ -29,6 +28,7 @@ from .config import MODEL_AXES, ConfigError, SweepConfig, read_toml, unknown_key
 from .grid import points
 from .metrics import STATUS_TABLE
 from .robots import get_robot, robot_config
+from .robots.base import model_path
 from .storage import check_writable, metric_specs, now, write_gridded
 from .backends import pick_devices
 from .sweep import run_sweep
@@ -73,7 +73,7 @@ class CaseFile:
 
 def default_cases_path() -> Path:
     """The shipped case file (the paper's seven cases)."""
-    return Path(str(resources.files("mjxsweep.models") / CASES_TOML))
+    return model_path(CASES_TOML)
 
 
 def _table(raw: Any, where: str, keys: tuple[str, ...]) -> dict[str, Any]:
@@ -159,9 +159,8 @@ def load_cases(path: str | Path | None = None) -> CaseFile:
     """Read and validate a case file (default: the shipped paper cases). A bare name that is not a file here but is
     one of the shipped case files (e.g. quadruped_cases_identified.toml) means that one."""
     path = Path(path) if path else default_cases_path()
-    shipped = default_cases_path().with_name(path.name)
-    if not path.exists() and path.name == str(path) and shipped.is_file():
-        path = shipped
+    if not path.exists() and path.name == str(path) and model_path(path.name).is_file():
+        path = model_path(path.name)
     data = read_toml(path, "cases")
     settings = data.get("settings")
     if isinstance(settings, dict) and settings.get("model") and not Path(settings["model"]).is_absolute():

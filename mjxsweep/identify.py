@@ -31,10 +31,10 @@ from .config import MODEL_AXES, ConfigError, SweepConfig, read_toml, unknown_key
 from .grid import flat_grid, points
 from .metrics import STATUS_TABLE
 from .backends import check_release, pick_devices, resolve_backend
-from .chunkstore import BatchStore, batch_job, batch_key
+from .chunkstore import BatchStore, batch_job_to_file, batch_key
 from .robots import get_robot, robot_config
 from .robots.base import model_path
-from .storage import check_writable, now, write_gridded
+from .storage import write_gridded
 from .sweep import run_sweep
 
 FORMAT = "mjxsweep.quadruped_identification/1"
@@ -374,8 +374,8 @@ def summary(result: dict[str, Any]) -> dict[str, Any]:
                 components.append({"model": labels["model"][i], "criterion": labels["criterion"][j],
                                    "size": int(where.shape[0]), "span": span})
     components.sort(key=lambda c: -c["size"])
-    return {**case_pairs(result), "n_combinations": int(n.size), "n_cases": int(result["viable"].shape[-1]), "n_reported": full,
-            "histogram": hist, "n_full": int(exact.sum()), "n_full_admissible": int((exact & (adm == 1)).sum()),
+    return {**case_pairs(result), "n_combinations": int(n.size), "n_cases": int(result["viable"].shape[-1]),
+            "n_reported": full, "histogram": hist, "n_full": int(exact.sum()), "n_full_admissible": int((exact & (adm == 1)).sum()),
             "best": int(n.max()), "best_admissible": int(n[adm == 1].max()) if (adm == 1).any() else None,
             "per_axis": per_axis, "components": components[:10], "n_components": len(components)}
 
@@ -581,13 +581,11 @@ def run_identification(spec: IdentSpec | str | os.PathLike | None = None,
     spec = spec if isinstance(spec, IdentSpec) else load_spec(spec)
     check_map_axes(spec, map_axes)
     out = Path(out_path)
-    check_writable(out, force=force or resume)
-    with batch_job(out, resume=resume, force=force, what="identification") as store:
-        started = now()
-        result = identify(spec, device=device, backend=backend, progress=progress, leg=leg, store=store)
-        result["path"] = str(write_identification(out, result, {"start_time": started}))
-        result["figure"] = str(plot_agreement(result, out.with_suffix(".png"), map_axes))
-        if result["leg"]:
-            result["leg_figure"] = str(plot_leg_maps(result, out.with_name(out.stem + "_leg.png")))
+    result = batch_job_to_file(out, resume=resume, force=force, what="identification", write=write_identification,
+                               compute=lambda store: identify(spec, device=device, backend=backend,
+                                                              progress=progress, leg=leg, store=store))
+    result["figure"] = str(plot_agreement(result, out.with_suffix(".png"), map_axes))
+    if result["leg"]:
+        result["leg_figure"] = str(plot_leg_maps(result, out.with_name(out.stem + "_leg.png")))
     result["report"] = format_report(result)
     return result
