@@ -3,16 +3,20 @@
 A column is one point of every other axis (delay × rate × duty, and drop height, K_total and the model options when
 they are swept). Every column is pre-scanned at N evenly spaced values of the searched axis, over the range of the
 config's axis (λ: 0 … 1 by default). Every pair of neighbouring pre-scan values whose verdicts differ brackets a
-transition. Then all brackets of all columns are bisected together: one engine batch per round (the sweep engine,
-any robot and backend), until each bracket is one lattice step wide. The lattice is the range at step `tol` (the
-pre-scan values lie on it), so where the verdict changes once inside a bracket the answer is exactly what a grid at
-step `tol` would give, from a few percent of its simulations. For the delay the step is at least one physics step,
-because delays are whole steps; a finer `timestep_s` resolves finer delays.
+transition. Then all brackets of all columns are refined together: one engine batch per round (the sweep engine,
+any robot and backend), in which every bracket is split into `split` parts (split − 1 new values; 2 is bisection),
+until each bracket is one lattice step wide. The lattice is the range at step `tol` (the pre-scan values lie on it),
+so where the verdict changes once inside a bracket the answer is exactly what a grid at step `tol` would give, from a
+few percent of its simulations. A larger split costs more simulations per round and needs fewer rounds: every round
+is one batch, and a batch has a fixed cost (the horizon's sequential steps) that small batches do not amortise. For
+the delay the step is at least one physics step, because delays are whole steps; a finer `timestep_s` resolves finer
+delays.
 
 Viability need not be monotone along λ, so every transition the pre-scan brackets is reported. A pre-scan of N
 values cannot see an island (or a gap) narrower than its step (range / (N − 1)) that lies between two of its values
-with the same verdict: such a pair brackets no transition, so none is searched. Each bracket found is bisected to one
-transition inside it; if it holds three (an island inside the bracket), one of them is found.
+with the same verdict: such a pair brackets no transition, so none is searched. A bracket that holds three
+transitions (an island inside it) is split into all the sub-brackets its round's values see change; those it does
+not see are missed as the pre-scan's are.
 
 The result, along λ: `lam_star` per column, the smallest λ such that every λ at or above it lands (the upper end of
 the highest bracket, a λ that was simulated and lands; NaN where the top of the range fails, the bottom of the range
@@ -49,17 +53,20 @@ FORMAT = "mjxsweep.boundary/1"
 ALONG = {"lam": "lam", "delay": "delay_ms"}  # --along -> the config axis searched
 MAX_PRESCAN = 1001
 MAX_LATTICE = 10**6  # lattice steps over the searched range
+DEFAULT_SPLIT = 5  # parts per bracket and round (BENCHMARKS.md: fewer, larger batches than bisection's)
+MAX_SPLIT = 1000
 
 
 @dataclasses.dataclass(frozen=True)
 class Search:
     """What is searched: the config (its searched axis gives the range), the axis, the tolerance in the axis' units
-    (λ, or ms for the delay) and the pre-scan size."""
+    (λ, or ms for the delay), the pre-scan size and the parts each round splits a bracket into."""
 
     config: SweepConfig
     along: str = "lam"
     tol: float = 1e-3
     prescan: int = 11
+    split: int = DEFAULT_SPLIT
 
     @property
     def axis(self) -> str:
@@ -119,11 +126,11 @@ class Search:
 
     @property
     def n_rounds(self) -> int:
-        """Bisection rounds for a bracket of the widest pre-scan step."""
+        """Rounds for a bracket of the widest pre-scan step."""
         width = int(np.max(np.diff(self.prescan_index()))) if self.prescan_index().size > 1 else 1
         n = 0
         while width > 1:
-            width, n = -(-width // 2), n + 1
+            width, n = int(np.max(np.diff(split_points(0, width, self.split)))), n + 1
         return n
 
     @property
@@ -132,19 +139,29 @@ class Search:
         return self.n_columns * self.lattice().size
 
 
-def make_search(config: SweepConfig, *, along: str = "lam", tol: float | None = None, prescan: int = 11) -> Search:
+def split_points(lo, hi, split: int) -> np.ndarray:
+    """The lattice indices a round simulates in the bracket (lo, hi): split − 1 evenly spaced ones strictly inside
+    (every one inside where the bracket is narrower), with both ends: (n_points + 2,)."""
+    inner = np.unique(np.round(lo + np.arange(1, split) * (hi - lo) / split).astype(np.int64))
+    return np.concatenate([[lo], inner[(inner > lo) & (inner < hi)], [hi]])
+
+
+def make_search(config: SweepConfig, *, along: str = "lam", tol: float | None = None, prescan: int = 11,
+                split: int = DEFAULT_SPLIT) -> Search:
     """Validate the search before anything compiles (errors name the field and the allowed range)."""
     if along not in ALONG:
         raise ConfigError(f"along: {along!r} is not one of {', '.join(ALONG)}")
     if isinstance(prescan, bool) or not isinstance(prescan, int) or not 2 <= prescan <= MAX_PRESCAN:
         raise ConfigError(f"prescan: {prescan!r} is out of range; allowed: 2 .. {MAX_PRESCAN} values")
+    if isinstance(split, bool) or not isinstance(split, int) or not 2 <= split <= MAX_SPLIT:
+        raise ConfigError(f"split: {split!r} is out of range; allowed: 2 .. {MAX_SPLIT} parts per bracket and round")
     dt_ms = config.timestep_s * 1e3
     tol = (1e-3 if along == "lam" else dt_ms) if tol is None else tol
     top = 0.5 if along == "lam" else 1e3  # λ: at least a lattice of 0, 0.5, 1
     if not isinstance(tol, (int, float)) or isinstance(tol, bool) or not math.isfinite(tol) or not 0 < tol <= top:
         unit = "" if along == "lam" else " ms"
         raise ConfigError(f"tol: {tol!r} is out of range; allowed: 0 < tol <= {top:g}{unit}")
-    search = Search(config=config, along=along, tol=float(tol), prescan=prescan)
+    search = Search(config=config, along=along, tol=float(tol), prescan=prescan, split=split)
     lo, hi = search.span()
     if not hi > lo:
         raise ConfigError(f"{search.axis}: the searched range is a single value ({lo:g}); give at least two values "
@@ -195,32 +212,51 @@ def _simulate(search: Search, grid: FlatGrid, label: str, *, store: BatchStore |
 
 
 def rounds(search: Search, viable_of) -> Iterator[dict[str, np.ndarray]]:
-    """The search as a generator of its state after the pre-scan and after each bisection round (one dict, updated
-    in place between yields): `viable_of(label, cols, values)` simulates a batch. Brackets are pairs of lattice indices (lo < hi) with the verdict at lo; a round
-    simulates the middle of every bracket wider than one lattice step. The state: per bracket its column, its rank
-    among the column's transitions, its ends and the verdict at lo; and the pre-scan's verdicts (n_cols, n_values).
+    """The search as a generator of its state after the pre-scan and after each round: `viable_of(label, cols,
+    values)` simulates a batch. Brackets are pairs of lattice indices (lo < hi) with the verdict at lo; a round
+    simulates `split_points` of every bracket wider than one lattice step and keeps every sub-bracket whose ends
+    differ. The state: per bracket its column, its rank among the column's transitions, its ends and the verdict at
+    lo; and the pre-scan's verdicts (n_cols, n_values).
     """
     lattice, idx = search.lattice(), search.prescan_index()
     n_cols = search.n_columns
     cols = np.tile(np.arange(n_cols), idx.size)  # value-major: neighbouring columns (e.g. duties) share a value
     pre = viable_of("prescan", cols, np.repeat(lattice[idx], n_cols)).reshape(idx.size, n_cols).T
     c, i = np.nonzero(pre[:, 1:] != pre[:, :-1])
-    rank = np.arange(c.size) - np.searchsorted(c, c)  # np.nonzero is row-major: the rank within the column
-    order = np.lexsort((c, rank))  # bisect rank-major, so that neighbouring columns neighbour in the batch
-    c, i, rank = c[order], i[order], rank[order]
-    state = {"column": c, "index": rank, "lo": idx[i], "hi": idx[i + 1], "lo_viable": pre[c, i], "prescan": pre,
-             "prescan_values": lattice[idx], "lattice": lattice}
+    state = {"prescan": pre, "prescan_values": lattice[idx], "lattice": lattice}
+    state.update(_ranked(c, idx[i], idx[i + 1], pre[c, i]))
     yield state
     r = 0
     while (open_ := state["hi"] - state["lo"] > 1).any():
         r += 1
-        lo, hi = state["lo"][open_], state["hi"][open_]
-        mid = (lo + hi) // 2
-        v = viable_of(f"round-{r}", state["column"][open_], lattice[mid])
-        same = v == state["lo_viable"][open_]
-        state["lo"][open_] = np.where(same, mid, lo)
-        state["hi"][open_] = np.where(same, hi, mid)
+        pts = [split_points(lo, hi, search.split) for lo, hi in zip(state["lo"][open_], state["hi"][open_])]
+        n_in = np.array([p.size - 2 for p in pts])
+        inner = np.concatenate([p[1:-1] for p in pts])
+        owner = np.repeat(np.nonzero(open_)[0], n_in)  # the bracket each simulated value lies in
+        v = viable_of(f"round-{r}", state["column"][owner], lattice[inner])
+        c, lo, hi, lo_v = [state["column"][~open_]], [state["lo"][~open_]], [state["hi"][~open_]], \
+            [state["lo_viable"][~open_]]
+        starts = np.concatenate([[0], np.cumsum(n_in)])
+        for b, p, a, z in zip(np.nonzero(open_)[0], pts, starts[:-1], starts[1:]):
+            verdicts = np.concatenate([[state["lo_viable"][b]], v[a:z], [not state["lo_viable"][b]]])
+            k = np.nonzero(verdicts[1:] != verdicts[:-1])[0]  # an odd number of changes: one, or an island too
+            c.append(np.full(k.size, state["column"][b]))
+            lo.append(p[k])
+            hi.append(p[k + 1])
+            lo_v.append(verdicts[k])
+        state.update(_ranked(*(np.concatenate(x) for x in (c, lo, hi, lo_v))))
         yield state
+
+
+def _ranked(column, lo, hi, lo_viable) -> dict[str, np.ndarray]:
+    """Brackets ordered rank-major (neighbouring columns neighbour in a batch, so the engine's dedupe merges
+    identical ones), with `index`, the rank of each among its column's transitions in the order of the axis."""
+    order = np.lexsort((lo, column))
+    column, lo, hi, lo_viable = column[order], lo[order], hi[order], lo_viable[order]
+    rank = np.arange(column.size) - np.searchsorted(column, column)
+    order = np.lexsort((column, rank))
+    return {"column": column[order], "index": rank[order], "lo": lo[order].astype(np.int64),
+            "hi": hi[order].astype(np.int64), "lo_viable": lo_viable[order].astype(bool)}
 
 
 def boundary_of(search: Search, state: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
@@ -325,7 +361,7 @@ def write_boundary(path: str | os.PathLike, result: dict[str, Any], attrs: dict[
             ds.dims[len(axes)].label = last.name.lstrip("/")
 
     all_attrs = {"along": search.along, "column_dims": list(axes), "tol": search.effective_tol,
-                 "tol_requested": search.tol, "prescan": search.prescan,
+                 "tol_requested": search.tol, "prescan": search.prescan, "split": search.split,
                  "n_simulations": s["n_simulations"], "n_configurations": s["n_configurations"],
                  "n_rounds": s["n_rounds"], "grid_equivalent": search.grid_equivalent, "device": result["device"],
                  "backend": result["backend"], "robot": search.config.robot,
@@ -345,7 +381,7 @@ def run_boundary(search: Search, out_path: str | os.PathLike, *, device=None, ba
 
 
 def dry_run(search: Search, *, device: str | None = None, backend: str = "auto") -> str:
-    """What a search would simulate: the pre-scan exactly (after dedupe), the bisection for one transition per
+    """What a search would simulate: the pre-scan exactly (after dedupe), the rounds for one transition per
     column, and the time at the leg's measured rate."""
     cfg = search.columns
     robot = get_robot(cfg.robot)
@@ -357,7 +393,7 @@ def dry_run(search: Search, *, device: str | None = None, backend: str = "auto")
     plan = make_plan(cfg, robot, devs, _batch(search, columns, cols, np.repeat(values, search.n_columns)))
     n_pre = plan.n_runs + plan.n_refs
     per_round = search.n_columns * plan.n_runs / max(1, cols.size) + plan.n_refs
-    n_bis = int(round(search.n_rounds * per_round))
+    n_bis = int(round(search.n_rounds * (search.split - 1) * per_round))
     rate = ESTIMATED_THROUGHPUT.get((devs[0].platform, resolved), ESTIMATED_THROUGHPUT[("cpu", "mjx")]) * len(devs)
     total = n_pre + n_bis
     unit = "" if search.along == "lam" else " ms"
@@ -368,7 +404,8 @@ def dry_run(search: Search, *, device: str | None = None, backend: str = "auto")
         f"{search.n_columns}",
         f"pre-scan    {values.size} values x {search.n_columns} columns = {cols.size} configurations, {n_pre} "
         f"simulations (after dedupe, with {plan.n_refs} λ = 1 references)",
-        f"bisection   {search.n_rounds} rounds; ≈ {n_bis} simulations if every column has one transition",
+        f"rounds      {search.n_rounds}, each splitting every bracket into {search.split}; ≈ {n_bis} simulations "
+        "if every column has one transition",
         f"total       ≈ {total} simulations; a grid at step {search.effective_tol:g}{unit} would need "
         f"{search.grid_equivalent} (≈ {search.grid_equivalent / max(total, 1):.0f}x more)",
         f"device      {describe_devices(devs)}, backend {resolved}",

@@ -19,7 +19,7 @@ from .analysis_report import run_analysis, scalar_report
 from .bench import format_table, run_bench
 from . import scaling as sc
 from .sensitivity import format_table as format_sensitivity, run_sensitivity, write_json as write_sensitivity
-from .boundary import dry_run as boundary_dry_run, format_summary as boundary_summary, is_boundary_file, make_search, \
+from .boundary import DEFAULT_SPLIT, dry_run as boundary_dry_run, format_summary as boundary_summary, is_boundary_file, make_search, \
     run_boundary
 from .boundary_plots import plot_boundary_file
 from .calibration import calibrate_rest_angle
@@ -148,7 +148,8 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 
 def cmd_boundary(args: argparse.Namespace) -> int:
     config = _config_from_args(args)
-    search = make_search(config, along=args.along, tol=args.tol, prescan=args.prescan)  # before anything compiles
+    search = make_search(config, along=args.along, tol=args.tol, prescan=args.prescan,
+                         split=args.split)  # before anything compiles
     args.out = args.out or f"outputs/{config.robot}_boundary.h5"
     flat_grid(search.columns)  # rounding warnings (delays, periods) now
     if not args.dry_run:
@@ -380,15 +381,17 @@ def build_parser() -> argparse.ArgumentParser:
                    "platform (default: all visible)")
     p.set_defaults(func=cmd_sweep)
     p = sub.add_parser("boundary", help="find the stability boundary per column: the smallest λ from which the robot "
-                       "lands (or the largest delay up to which it lands), by pre-scan and batched bisection",
+                       "lands (or the largest delay up to which it lands), by pre-scan and batched refinement",
                        formatter_class=_Help)
     _add_sweep_args(p)
     p.add_argument("--along", choices=("lam", "delay"), default="lam", help="the axis searched; its config values "
                    "give the range (their min .. max), the other axes the columns")
-    p.add_argument("--tol", type=float, default=None, help="bracket width at which bisection stops: λ (default "
+    p.add_argument("--tol", type=float, default=None, help="bracket width at which the search stops: λ (default "
                    "0.001), or ms for --along delay (default and minimum: one physics step)")
-    p.add_argument("--prescan", type=int, default=11, help="evenly spaced values per column before bisection; a "
+    p.add_argument("--prescan", type=int, default=11, help="evenly spaced values per column before the rounds; a "
                    "pre-scan cannot see an island narrower than its step (docs)")
+    p.add_argument("--split", type=int, default=DEFAULT_SPLIT, help="parts each round splits every bracket into "
+                   "(split - 1 simulations per bracket and round; 2: bisection); larger: fewer, larger batches")
     p.add_argument("--out", default=None, help="HDF5 output path (default outputs/ROBOT_boundary.h5)")
     for flag, text in (("--resume", "continue an interrupted search from the batches stored in OUT.partial/"),
                        ("--force", "overwrite an existing output file and discard an interrupted search"),

@@ -10,11 +10,9 @@ that `mujoco.rollout` returns has no constraint forces).
 from __future__ import annotations
 
 import copy
-import functools
 import os
 
 import jax
-import jax.numpy as jnp
 import mujoco
 import numpy as np
 from mujoco import rollout as mj_rollout
@@ -63,6 +61,12 @@ def option_model(model: mujoco.MjModel, layout, knee_damping: float, floor_frict
     return m
 
 
+# The controller and metric stages, batched; compiled once per spec and batch size in a process (not per backend)
+_pre = jax.jit(jax.vmap(knee_torques), donate_argnums=(1,))  # in place: the ring buffers
+_post = jax.jit(jax.vmap(observe, in_axes=(None, 0, 0, 0, 0, 0, 0)), static_argnums=(0,), donate_argnums=(1,))
+_init = jax.jit(jax.vmap(initial_carry, in_axes=(None, 0)), static_argnums=(0,))
+
+
 class NativeBackend:
     """`backend(params, points) -> RunOutput` for RunParams with leaves of shape (batch,) and the same rows' host
     values (their float64 drop heights), on MuJoCo C."""
@@ -77,9 +81,6 @@ class NativeBackend:
         mujoco.mj_getState(model, data, self.state0, self.state_spec)
         self.nthread = nthread or os.cpu_count() or 1
         self.datas = [mujoco.MjData(model) for _ in range(self.nthread)]
-        self._pre = jax.jit(jax.vmap(knee_torques), donate_argnums=(1,))  # in place: the ring buffers
-        self._post = jax.jit(jax.vmap(functools.partial(observe, spec)), donate_argnums=(0,))
-        self._init = jax.jit(jax.vmap(functools.partial(initial_carry, spec)))
 
     def __call__(self, params: RunParams, points: FlatGrid) -> RunOutput:
         m, lay, spec = self.model, self.spec.layout, self.spec
@@ -96,7 +97,8 @@ class NativeBackend:
         opts = ModelOptions(*(col(x) for x in params.options))
         models = self._models(opts)
         hip_servo = bool((opts.hip_kp > 0).any())
-        ctrl, acc = self._init(jnp.asarray(qpos(state), jnp.float32))
+        f32 = lambda x: np.asarray(x, np.float32)  # cast on the host; jit takes NumPy arrays (jnp.asarray dispatches)
+        ctrl, acc = _init(spec, f32(qpos(state)))
         out = np.empty((batch, 1, state.shape[1]))
         sens = np.empty((batch, 1, m.nsensordata))
         force = np.zeros((batch, 1, nv))
@@ -104,11 +106,10 @@ class NativeBackend:
         records = {k: np.empty((batch, spec.n_steps), np.float32) for k in spec.record}
         snaps = np.repeat(qpos(state)[:, None, :], len(spec.snapshot_steps), axis=1).astype(np.float32)
         live = np.ones(batch, bool)
-        f32 = lambda x: jnp.asarray(np.asarray(x, np.float32))  # cast on the host: a device cast is a dispatch
         with mj_rollout.Rollout(nthread=self.nthread) as pool:
             for i in range(spec.n_steps):
                 q, qd = qpos(state)[:, kq], qvel(state)[:, kd]
-                ctrl, motor, _ = self._pre(params, ctrl, f32(q), f32(qd))
+                ctrl, motor, _ = _pre(params, ctrl, f32(q), f32(qd))
                 # the spring and the hip servo in float64 from the float64 state (MuJoCo C's precision); the motor
                 # from the controller
                 force[:, 0, kd] = spring_torque(k_p, q_ref, opts.one_way, q, np) + np.asarray(motor.torque, np.float64)
@@ -121,8 +122,7 @@ class NativeBackend:
                 live &= ok
                 state[live] = new[live]  # a diverged run stays frozen at its last finite state
                 grf = np.where(live, sens[:, 0, :].sum(axis=1), 0.0)
-                acc, h, rec = self._post(acc, f32(qpos(state)), f32(qvel(state)), f32(grf), motor,
-                                         jnp.asarray(ok))
+                acc, h, rec = _post(spec, acc, f32(qpos(state)), f32(qvel(state)), f32(grf), motor, ok)
                 heights[:, i] = np.asarray(h)
                 for k in spec.record:
                     records[k][:, i] = np.asarray(rec[k])

@@ -155,14 +155,19 @@ def rollout(model: mjx.Model, data0: mjx.Data, params: RunParams, spec: RunSpec)
     data0 = data0.replace(qpos=data0.qpos.at[lay.height_qpos].set(params.drop_height))
     model, data0 = with_options(model, data0, params.options, lay)
 
+    f32 = lambda x: x.astype(jnp.float32)  # the controller and metric stages are float32 (as on MuJoCo C); the
+    # physics is in JAX's default float type (float64 under jax_enable_x64: a precision check of MJX itself)
+
     def step(carry, _):
         data, ctrl, acc, snaps = carry
         with jax.named_scope("controller"):
-            ctrl, motor, tau = knee_torques(params, ctrl, data.qpos[kq], data.qvel[kd])
+            ctrl, motor, tau = knee_torques(params, ctrl, f32(data.qpos[kq]), f32(data.qvel[kd]))
             tau_hip = hip_torques(params.options, data.qpos[hq], data.qvel[hd], data.qpos[kq])
             applied = data.qfrc_applied.at[kd].set(tau).at[hd].set(tau_hip)
         with jax.named_scope("physics"):
             stepped = physics_step(model, data.replace(qfrc_applied=applied), spec)
+            stepped = jax.tree_util.tree_map(lambda new, old: new.astype(old.dtype), stepped, data)  # under x64
+            # MJX's step returns some int64 contact fields for int32 ones; a no-op otherwise
         ok = (jnp.all(jnp.isfinite(stepped.qpos)) & jnp.all(jnp.isfinite(stepped.qvel))
               & jnp.all(jnp.abs(stepped.qvel) < MAX_SPEED))
         # Freeze a diverged run at its last finite state, so NaNs never reach its metrics or the solver. Only the
@@ -170,14 +175,14 @@ def rollout(model: mjx.Model, data0: mjx.Data, params: RunParams, spec: RunSpec)
         frozen = (acc.diverged_step >= 0) | ~ok
         data = stepped.replace(**{f: jnp.where(frozen, getattr(data, f), getattr(stepped, f)) for f in STATE_FIELDS})
         with jax.named_scope("metrics"):
-            acc, height, rec = observe(spec, acc, data.qpos, data.qvel, data.qfrc_constraint[lay.height_dof], motor,
-                                       ok)
-        snaps = jnp.stack([jnp.where(acc.step == s, data.qpos, snaps[k]) for k, s in enumerate(spec.snapshot_steps)]) \
+            acc, height, rec = observe(spec, acc, f32(data.qpos), f32(data.qvel),
+                                       f32(data.qfrc_constraint[lay.height_dof]), motor, ok)
+        snaps = jnp.stack([jnp.where(acc.step == s, f32(data.qpos), snaps[k]) for k, s in enumerate(spec.snapshot_steps)]) \
             if spec.snapshot_steps else snaps
         return (data, ctrl, acc, snaps), (height, rec)
 
-    ctrl0, acc0 = initial_carry(spec, data0.qpos)
-    snaps0 = jnp.broadcast_to(data0.qpos, (len(spec.snapshot_steps), data0.qpos.shape[0]))
+    ctrl0, acc0 = initial_carry(spec, f32(data0.qpos))
+    snaps0 = jnp.broadcast_to(f32(data0.qpos), (len(spec.snapshot_steps), data0.qpos.shape[0]))
     (_, _, acc, snaps), (heights, records) = jax.lax.scan(step, (data0, ctrl0, acc0, snaps0), None,
                                                           length=spec.n_steps, unroll=spec.unroll)
     return RunOutput(heights=heights, acc=acc, records=records, snapshots=snaps)

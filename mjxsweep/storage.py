@@ -25,6 +25,7 @@ from pathlib import Path
 from typing import Any
 
 import h5py
+import jax
 import numpy as np
 
 from .config import MjxsweepError, SweepConfig, make_config
@@ -55,6 +56,7 @@ def versions() -> dict[str, str]:
         except metadata.PackageNotFoundError:
             out[pkg] = "not installed"
     out["python"] = platform.python_version()
+    out["jax_enable_x64"] = str(bool(jax.config.jax_enable_x64))  # MJX's physics in float64 (a resume must agree)
     return out
 
 

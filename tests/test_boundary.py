@@ -33,7 +33,7 @@ def synthetic(search, truth):
 
 def test_bisection_brackets_every_transition_the_prescan_sees():
     cfg = robot_config({"delay_ms": [0.0, 10.0, 20.0, 30.0], "freq_hz": [1000.0], "duty": [1.0]}, "leg")
-    search = make_search(cfg, tol=1e-3, prescan=11)
+    search = make_search(cfg, tol=1e-3, prescan=11, split=2)
     edges = {0: [0.3137], 1: [], 2: [0.2222, 0.5555, 0.7777], 3: [0.4411, 0.4711]}  # an island 0.03 wide in col 3
     lands_at_0 = {0: False, 1: True, 2: False, 3: False}
 
@@ -55,6 +55,31 @@ def test_bisection_brackets_every_transition_the_prescan_sees():
     assert calls[0][1] == 44 and all(n == 4 for _, n in calls[1:])  # one batch per round, every bracket in it
 
 
+@pytest.mark.parametrize("split,n_rounds", [(2, 7), (3, 5), (5, 3), (10, 2), (100, 1)])
+def test_a_larger_split_gives_the_same_answer_in_fewer_rounds(split, n_rounds):
+    """Where a bracket holds one transition the answer is the lattice's, whatever the split; a split that sees an
+    island inside a bracket reports all three of its transitions (bisection keeps one)."""
+    cfg = robot_config({"delay_ms": [0.0, 10.0, 20.0], "freq_hz": [1000.0], "duty": [1.0]}, "leg")
+    search = make_search(cfg, tol=1e-3, prescan=11, split=split)
+    edges = {0: [0.3137], 1: [0.0005, 0.9995], 2: [0.413, 0.437, 0.466]}  # col 2: all three inside (0.4, 0.5)
+
+    def truth(c, v):
+        return sum(v >= e for e in edges[c]) % 2 == 1
+
+    found, calls = synthetic(search, truth)
+    assert search.n_rounds == n_rounds and len(calls) == 1 + n_rounds
+    assert found["star"][0] == pytest.approx(0.314, abs=1e-12)
+    assert found["lo"][1, :2].tolist() == [0.0, 0.999] and found["hi"][1, :2].tolist() == [0.001, 1.0]
+    assert found["n_transitions"][:2].tolist() == [1, 2]
+    n_island = 1 if split in (2, 3) else 3  # split 2 and 3 put no value between 0.413 and 0.437 in round 1
+    assert found["n_transitions"][2] == n_island
+    lo, hi = found["lo"][2, :n_island], found["hi"][2, :n_island]
+    assert (hi - lo <= 1e-3 + 1e-12).all() and (np.diff(lo) > 0).all()  # one step wide, in the order of the axis
+    hits = [((lo <= e) & (e <= hi)).any() for e in edges[2]]
+    assert sum(hits) == n_island
+    assert found["up"][2, :n_island].tolist() == ([1, 0, 1] if n_island == 3 else [1])
+
+
 def test_delay_search_is_in_whole_physics_steps():
     cfg = robot_config({"lam": [0.0, 0.5], "delay_ms": [0.0, 70.0], "freq_hz": [1000.0], "duty": [1.0]}, "leg")
     search = make_search(cfg, along="delay", tol=0.1, prescan=8)  # below one step: one step
@@ -69,6 +94,7 @@ def test_delay_search_is_in_whole_physics_steps():
 
 @pytest.mark.parametrize("kw,match", [({"tol": 0.0}, "tol: 0.0 is out of range"), ({"tol": 0.7}, "tol: 0.7"),
                                       ({"prescan": 1}, "prescan: 1"), ({"prescan": 2.5}, "prescan: 2.5"),
+                                      ({"split": 1}, "split: 1 is out of range"), ({"split": True}, "split: True"),
                                       ({"along": "duty"}, "along: 'duty' is not one of")])
 def test_bad_search_is_one_clear_error(kw, match):
     with pytest.raises(ConfigError, match=match):

@@ -264,3 +264,34 @@ def test_model_options_change_the_landing(option_config):
     plain = simulate_points(option_config, **base)
     for i, (_, _, _, opts) in enumerate(OPTION_POINTS):
         assert np.max(np.abs(heights[i] - plain[i])) > 1e-4, f"{opts} changed nothing"
+
+
+# ------------------------------------------------------------------------------------------------ float64 MJX
+
+TOL_X64_M = 1e-6  # MJX float64 vs MuJoCo C float64 on the MJCF's own solver, 0.6 s (measured ≤ 0.00005 mm; float32
+# MJX: 0.009-0.023 mm at the same points)
+BOUNCY = 1  # OPTION_POINTS[1] (restitution 0.5, friction 0.6) is chaotic at its first bounce: MuJoCo C's own CG and
+# Newton solves part by 1.6 mm there, so it checks nothing about precision
+
+
+def test_mjx_in_float64_is_mujoco_c_on_the_same_solver(option_config):
+    """Under jax_enable_x64 MJX's physics runs in float64 (the controller and metric stages stay float32): the
+    check that settled which simulator was right about the hip servos (docs/quadruped_identification.md). Runs
+    itself in a subprocess with JAX_ENABLE_X64=1, where it compares the option points' heights with MuJoCo C on the
+    MJCF's CG solver: within 1 µm, where float32 MJX is 9-23 µm off."""
+    import jax
+    if not jax.config.jax_enable_x64:
+        import os
+        import subprocess
+        import sys
+        env = os.environ | {"JAX_ENABLE_X64": "1", "JAX_PLATFORMS": "cpu"}
+        run = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider",
+                              f"{__file__}::test_mjx_in_float64_is_mujoco_c_on_the_same_solver"],
+                             env=env, capture_output=True, text=True, cwd=os.path.dirname(__file__), timeout=900)
+        assert run.returncode == 0 and "1 passed" in run.stdout, run.stdout[-3000:] + run.stderr[-2000:]
+        return
+    heights = simulate_points(option_config, backend="mjx", **option_columns(option_config))
+    assert heights.dtype == np.float32  # the outputs keep their type
+    errs = [np.max(np.abs(heights[i] - c_option_heights(option_config, lam, delay, freq, opts)))
+            for i, (lam, delay, freq, opts) in enumerate(OPTION_POINTS) if i != BOUNCY]
+    assert max(errs) < TOL_X64_M, f"max |Δh| over 0.6 s per point (mm): {np.round(np.array(errs) * 1e3, 6)}"
