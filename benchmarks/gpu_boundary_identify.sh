@@ -18,9 +18,11 @@ again=--force; [ -d "$out/ident_x64.h5.partial" ] && again=--resume
 JAX_ENABLE_X64=1 run python3 -m mjxsweep identify --spec benchmarks/identification_gpu_quadcrit.toml \
   --out "$out/ident_x64.h5" $again | tail -70
 b="python3 -m mjxsweep boundary --preset dense --no-plots --force --quiet"
+rm -f /tmp/dense.h5 "$out/dense_boundary.h5"  # never score a stale file
 [ "$(left)" -gt 80 ] && run $b --out "$out/dense_boundary.h5"
 [ "$(left)" -gt 60 ] && run python3 -m mjxsweep sweep --preset dense --out /tmp/dense.h5 --no-plots --force --quiet
-[ -f /tmp/dense.h5 ] && run python3 benchmarks/boundary_vs_grid.py "$out/dense_boundary.h5" /tmp/dense.h5 \
+[ "$(left)" -gt 15 ] && [ -f "$out/dense_boundary.h5" ] && [ -f /tmp/dense.h5 ] && \
+  run python3 benchmarks/boundary_vs_grid.py "$out/dense_boundary.h5" /tmp/dense.h5 \
   --json "$out/dense_cmp.json"
 [ "$(left)" -gt 40 ] && run $b --split 10 --out /tmp/dense_boundary_s10.h5
 echo "done $(date -u +%T), $(left) s left"

@@ -124,14 +124,25 @@ class Search:
     def prescan_values(self) -> np.ndarray:
         return self.lattice()[self.prescan_index()]
 
+    def _widest_path(self) -> list[int]:
+        """Simulations per round for a bracket of the widest pre-scan step, following its widest part."""
+        width = int(np.max(np.diff(self.prescan_index()))) if self.prescan_index().size > 1 else 1
+        sims = []
+        while width > 1:
+            pts = split_points(0, width, self.split)
+            sims.append(pts.size - 2)
+            width = int(np.max(np.diff(pts)))
+        return sims
+
     @property
     def n_rounds(self) -> int:
         """Rounds for a bracket of the widest pre-scan step."""
-        width = int(np.max(np.diff(self.prescan_index()))) if self.prescan_index().size > 1 else 1
-        n = 0
-        while width > 1:
-            width, n = int(np.max(np.diff(split_points(0, width, self.split)))), n + 1
-        return n
+        return len(self._widest_path())
+
+    @property
+    def sims_per_bracket(self) -> int:
+        """Simulations the rounds spend on a bracket of the widest pre-scan step (one transition inside)."""
+        return sum(self._widest_path())
 
     @property
     def grid_equivalent(self) -> int:
@@ -337,7 +348,8 @@ def write_boundary(path: str | os.PathLike, result: dict[str, Any], attrs: dict[
             if search.along == "lam" else
             "the largest delay such that every delay at or below it lands (NaN: the shortest delay fails)")
     metrics = {star: result["star"], "n_transitions": result["n_transitions"]}
-    specs = {star: (unit, desc), "n_transitions": ("1", "verdict changes bracketed by the pre-scan")}
+    specs = {star: (unit, desc), "n_transitions": ("1", "verdict changes found: bracketed by the pre-scan, or seen inside a "
+                                               "bracket by a round")}
     s = result["stats"]
 
     def extra(fh):
@@ -393,7 +405,7 @@ def dry_run(search: Search, *, device: str | None = None, backend: str = "auto")
     plan = make_plan(cfg, robot, devs, _batch(search, columns, cols, np.repeat(values, search.n_columns)))
     n_pre = plan.n_runs + plan.n_refs
     per_round = search.n_columns * plan.n_runs / max(1, cols.size) + plan.n_refs
-    n_bis = int(round(search.n_rounds * (search.split - 1) * per_round))
+    n_bis = int(round(search.sims_per_bracket * per_round))
     rate = ESTIMATED_THROUGHPUT.get((devs[0].platform, resolved), ESTIMATED_THROUGHPUT[("cpu", "mjx")]) * len(devs)
     total = n_pre + n_bis
     unit = "" if search.along == "lam" else " ms"

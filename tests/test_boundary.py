@@ -55,8 +55,8 @@ def test_bisection_brackets_every_transition_the_prescan_sees():
     assert calls[0][1] == 44 and all(n == 4 for _, n in calls[1:])  # one batch per round, every bracket in it
 
 
-@pytest.mark.parametrize("split,n_rounds", [(2, 7), (3, 5), (5, 3), (10, 2), (100, 1)])
-def test_a_larger_split_gives_the_same_answer_in_fewer_rounds(split, n_rounds):
+@pytest.mark.parametrize("split,n_rounds,per_bracket", [(2, 7, 7), (3, 5, 9), (5, 3, 11), (10, 2, 18), (100, 1, 99)])
+def test_a_larger_split_gives_the_same_answer_in_fewer_rounds(split, n_rounds, per_bracket):
     """Where a bracket holds one transition the answer is the lattice's, whatever the split; a split that sees an
     island inside a bracket reports all three of its transitions (bisection keeps one)."""
     cfg = robot_config({"delay_ms": [0.0, 10.0, 20.0], "freq_hz": [1000.0], "duty": [1.0]}, "leg")
@@ -68,6 +68,7 @@ def test_a_larger_split_gives_the_same_answer_in_fewer_rounds(split, n_rounds):
 
     found, calls = synthetic(search, truth)
     assert search.n_rounds == n_rounds and len(calls) == 1 + n_rounds
+    assert search.sims_per_bracket == per_bracket  # what --dry-run counts per transition (100 lattice steps)
     assert found["star"][0] == pytest.approx(0.314, abs=1e-12)
     assert found["lo"][1, :2].tolist() == [0.0, 0.999] and found["hi"][1, :2].tolist() == [0.001, 1.0]
     assert found["n_transitions"][:2].tolist() == [1, 2]
