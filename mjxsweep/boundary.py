@@ -348,8 +348,8 @@ def write_boundary(path: str | os.PathLike, result: dict[str, Any], attrs: dict[
             if search.along == "lam" else
             "the largest delay such that every delay at or below it lands (NaN: the shortest delay fails)")
     metrics = {star: result["star"], "n_transitions": result["n_transitions"]}
-    specs = {star: (unit, desc), "n_transitions": ("1", "verdict changes found: bracketed by the pre-scan, or seen inside a "
-                                               "bracket by a round")}
+    found = "verdict changes found: bracketed by the pre-scan, or seen inside a bracket by a round"
+    specs = {star: (unit, desc), "n_transitions": ("1", found)}
     s = result["stats"]
 
     def extra(fh):

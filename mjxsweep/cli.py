@@ -19,8 +19,8 @@ from .analysis_report import run_analysis, scalar_report
 from .bench import format_table, run_bench
 from . import scaling as sc
 from .sensitivity import format_table as format_sensitivity, run_sensitivity, write_json as write_sensitivity
-from .boundary import DEFAULT_SPLIT, dry_run as boundary_dry_run, format_summary as boundary_summary, is_boundary_file, make_search, \
-    run_boundary
+from .boundary import DEFAULT_SPLIT, dry_run as boundary_dry_run, format_summary as boundary_summary, \
+    is_boundary_file, make_search, run_boundary
 from .boundary_plots import plot_boundary_file
 from .calibration import calibrate_rest_angle
 from .chunkstore import partial_dir

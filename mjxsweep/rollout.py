@@ -166,8 +166,8 @@ def rollout(model: mjx.Model, data0: mjx.Data, params: RunParams, spec: RunSpec)
             applied = data.qfrc_applied.at[kd].set(tau).at[hd].set(tau_hip)
         with jax.named_scope("physics"):
             stepped = physics_step(model, data.replace(qfrc_applied=applied), spec)
-            stepped = jax.tree_util.tree_map(lambda new, old: new.astype(old.dtype), stepped, data)  # under x64
-            # MJX's step returns some int64 contact fields for int32 ones; a no-op otherwise
+            # under x64 MJX's step returns some contact fields as int64 where the carry has int32; else a no-op
+            stepped = jax.tree_util.tree_map(lambda new, old: new.astype(old.dtype), stepped, data)
         ok = (jnp.all(jnp.isfinite(stepped.qpos)) & jnp.all(jnp.isfinite(stepped.qvel))
               & jnp.all(jnp.abs(stepped.qvel) < MAX_SPEED))
         # Freeze a diverged run at its last finite state, so NaNs never reach its metrics or the solver. Only the
@@ -177,8 +177,8 @@ def rollout(model: mjx.Model, data0: mjx.Data, params: RunParams, spec: RunSpec)
         with jax.named_scope("metrics"):
             acc, height, rec = observe(spec, acc, f32(data.qpos), f32(data.qvel),
                                        f32(data.qfrc_constraint[lay.height_dof]), motor, ok)
-        snaps = jnp.stack([jnp.where(acc.step == s, f32(data.qpos), snaps[k]) for k, s in enumerate(spec.snapshot_steps)]) \
-            if spec.snapshot_steps else snaps
+        snaps = jnp.stack([jnp.where(acc.step == s, f32(data.qpos), snaps[k])
+                           for k, s in enumerate(spec.snapshot_steps)]) if spec.snapshot_steps else snaps
         return (data, ctrl, acc, snaps), (height, rec)
 
     ctrl0, acc0 = initial_carry(spec, f32(data0.qpos))
