@@ -2,7 +2,11 @@
 and compare their verdicts case by case: an agreement that only one simulator gives rests on the edge of a
 criterion, not on the model (docs/quadruped_identification.md).
 
-    python benchmarks/identification_recheck.py IDENT.h5 [--min-agree N] [--backend native|mjx]
+    python benchmarks/identification_recheck.py IDENT.h5 [--min-agree N] [--near-edge S] [--backend native|mjx]
+
+With --near-edge S it rechecks the combinations that would agree in at least N (default: the file's best) if every
+case it gets wrong whose settling time lies within S s of the settling limit (above it, or below it while viable)
+flipped: the candidates of a verdict that another simulator or precision might turn.
 """
 
 from __future__ import annotations
@@ -24,19 +28,30 @@ def main() -> None:
     ap.add_argument("ident", help="identification file (HDF5)")
     ap.add_argument("--min-agree", type=int, default=None, help="recheck combinations agreeing in at least N "
                     "(default: the file's best)")
+    ap.add_argument("--near-edge", type=float, default=None, metavar="S", help="recheck the combinations that reach "
+                    "N if their wrong cases within S s of the settling limit flipped (quadruped criterion)")
     ap.add_argument("--backend", choices=("native", "mjx"), default="native")
     args = ap.parse_args()
     with h5py.File(args.ident) as fh:
         cfg = json.loads(fh.attrs["config"])
         n_agree, viable = fh["n_agree"][...], fh["viable"][...]
+        settle, status, agrees = fh["settling_time_s"][...], fh["status"][...], fh["agrees_with_paper"][...] > 0
         axes = {k: fh[k][...] for k in (*MODEL_AXES, "drop_3_6_m")}
         first = fh.attrs["device"]
     # the file's MJCF paths are those of the machine that ran it: find them again by their shipped names
     spec = load_spec(cfg["path"], models=[Path(m).name for m in cfg["models"]])
     spec = dataclasses.replace(spec, criteria=tuple(cfg["criteria"]), duration_s=cfg["duration_s"])
     k = n_agree.max() if args.min_agree is None else args.min_agree
-    rows = np.argwhere(n_agree >= k)
-    print(f"{args.ident} ({first}): {len(rows)} combinations agreeing in >= {k}, again on {args.backend}")
+    if args.near_edge is None:
+        rows = np.argwhere(n_agree >= k)
+        what = f"agreeing in >= {k}"
+    else:
+        limit, s = spec.cases.config.max_settling_s, args.near_edge
+        near = ((status == 1) & (settle > limit) & (settle <= limit + s)) | \
+            ((viable > 0) & (settle > limit - s) & (settle <= limit))
+        rows = np.argwhere((n_agree < k) & (n_agree + (near & ~agrees).sum(-1) >= k))
+        what = f"agreeing in < {k} that reach {k} if their wrong cases within {s:g} s of the {limit:g} s limit flipped"
+    print(f"{args.ident} ({first}): {len(rows)} combinations {what}, again on {args.backend}")
     same_all = 0
     for row in rows:
         m, c, *opt = row
