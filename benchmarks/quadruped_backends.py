@@ -1,14 +1,16 @@
 """The cases of a case file on both simulators side by side: per case the verdict and settling time on MJX (float32)
 and on MuJoCo C (float64), the largest base-height difference, and when the two first differ by more than 1 mm.
 A verdict that flips between the simulators sits on the edge of its criterion (docs/quadruped_identification.md).
+Under JAX_ENABLE_X64=1 MJX's physics is float64 too: the check of a float32 verdict.
 
-    python benchmarks/quadruped_backends.py [CASE_FILE] [--device cpu|gpu]
+    [JAX_ENABLE_X64=1] python benchmarks/quadruped_backends.py [CASE_FILE] [--device cpu|gpu]
 """
 
 from __future__ import annotations
 
 import argparse
 
+import jax
 import numpy as np
 
 from mjxsweep.cases import load_cases, simulate_cases
@@ -26,7 +28,8 @@ def main() -> None:
     case_file = load_cases(args.cases)
     runs = {b: simulate_cases(case_file, device=args.device, backend=b) for b in ("mjx", "native")}
     dt = case_file.config.timestep_s
-    print(f"{case_file.path}: MJX on {runs['mjx']['device']} against MuJoCo C")
+    precision = "float64" if jax.config.jax_enable_x64 else "float32"
+    print(f"{case_file.path}: MJX ({precision}) on {runs['mjx']['device']} against MuJoCo C")
     print("| case | MJX | settle s | MuJoCo C | settle s | max abs dh mm | first dh > 1 mm at s |")
     print("| --- | --- | --- | --- | --- | --- | --- |")
     for i, c in enumerate(case_file.cases):
