@@ -145,6 +145,13 @@ def resolve_backend(name: str | None, device: jax.Device) -> str:
     return name
 
 
+def simulator_name(backend: str) -> str:
+    """The simulator and its precision, as reports name it: MuJoCo C is float64; MJX runs in JAX's float type."""
+    if backend == "native":
+        return "MuJoCo C (float64)"
+    return f"MJX ({'float64' if jax.config.jax_enable_x64 else 'float32'})"
+
+
 def describe_devices(devices: list[jax.Device]) -> str:
     d = devices[0]
     name = f"cpu ({platform.processor() or platform.machine()}, {os.cpu_count()} cores)" if d.platform == "cpu" \

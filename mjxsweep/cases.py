@@ -30,7 +30,7 @@ from .metrics import STATUS_TABLE
 from .robots import get_robot, robot_config
 from .robots.base import model_path
 from .storage import check_writable, metric_specs, now, write_gridded
-from .backends import pick_devices
+from .backends import pick_devices, simulator_name
 from .sweep import run_sweep
 
 CASES_TOML = "quadruped_cases.toml"
@@ -181,7 +181,7 @@ def simulate_cases(case_file: CaseFile, *, device: str | None = None, backend: s
     return {"metrics": res.metrics, "grid": grid, "base_height_m": res.outputs.heights,
             "pitch_deg": res.outputs.records["pitch_deg"], "roll_deg": res.outputs.records["roll_deg"],
             "snapshot_qpos": res.outputs.snapshots, "timings": res.timings, "device": res.device,
-            "mj_model": robot.load(cfg.model or None, timestep_s=cfg.timestep_s)}
+            "simulator": simulator_name(res.backend), "mj_model": robot.load(cfg.model or None, timestep_s=cfg.timestep_s)}
 
 
 def _tri(v: bool | None) -> int:
@@ -190,20 +190,22 @@ def _tri(v: bool | None) -> int:
 
 def run_cases(case_file: CaseFile | str | os.PathLike | None = None,
               out_path: str | os.PathLike = "outputs/quadruped_cases.h5", images: bool = True, *,
-              device: str | None = None, force: bool = True) -> dict[str, Any]:
+              device: str | None = None, force: bool = True, backend: str = "mjx") -> dict[str, Any]:
     """Simulate a case file's cases as one batch; write HDF5, figures and snapshots.
 
     Writes `out_path` (atomically), `quadruped_case{N}.png` (base height, pitch, roll over the run) and, when
     `images`, `quadruped_case{N}_t{T}.png` rendered by MuJoCo C from the MJX qpos at each snapshot time, next to
-    it. Returns a dict: path, rows (one dict per case: inputs, verdict, metrics, paper verdict, agreement),
-    metrics (arrays (n_cases,)), timings, device, figures, images, images_note (why images were skipped, or '').
+    it. backend: 'mjx' (JAX's float type: float32 unless jax_enable_x64), 'native' (MuJoCo C, float64, CPU) or
+    'auto' (as for the sweep). Returns a dict: path, rows (one dict per case: inputs, verdict, metrics, paper
+    verdict, agreement), metrics (arrays (n_cases,)), timings, device, simulator (backend and precision), figures,
+    images, images_note (why images were skipped, or '').
     """
     case_file = case_file if isinstance(case_file, CaseFile) else load_cases(case_file)
     out = Path(out_path)
     check_writable(out, force=force)  # the CLI passes --force; in a notebook a rerun overwrites
     pick_devices(device)
     started, t0 = now(), time.perf_counter()
-    res = simulate_cases(case_file, device=device)
+    res = simulate_cases(case_file, device=device, backend=backend)
     metrics = res["metrics"]
     numbers = np.array([c.case for c in case_file.cases], np.int64)
     paper = np.array([_tri(c.paper_success) for c in case_file.cases], np.int8)
@@ -216,7 +218,7 @@ def run_cases(case_file: CaseFile | str | os.PathLike | None = None,
                                              titles=[[f"case {n}, t = {t:g} s" for t in case_file.snapshot_s]
                                                      for n in numbers])
     res["timings"]["wall_s"] = time.perf_counter() - t0
-    write_cases_file(out, case_file, res, paper, agrees, attrs={"start_time": started})
+    write_cases_file(out, case_file, res, paper, agrees, attrs={"start_time": started, "simulator": res["simulator"]})
     rows = []
     for i, c in enumerate(case_file.cases):
         row = dataclasses.asdict(c) | {k: v[i].item() for k, v in metrics.items()}
@@ -224,8 +226,8 @@ def run_cases(case_file: CaseFile | str | os.PathLike | None = None,
         row["agrees_with_paper"] = None if agrees[i] < 0 else bool(agrees[i])
         rows.append(row)
     return {"path": str(out), "rows": rows, "metrics": metrics, "timings": res["timings"], "device": res["device"],
-            "figures": [str(p) for p in figures], "images": [str(p) for p in image_paths], "images_note": note,
-            "case_file": case_file}
+            "simulator": res["simulator"], "figures": [str(p) for p in figures],
+            "images": [str(p) for p in image_paths], "images_note": note, "case_file": case_file}
 
 
 def format_case_table(result: dict[str, Any]) -> str:

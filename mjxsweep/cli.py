@@ -183,7 +183,9 @@ def cmd_quadruped(args: argparse.Namespace) -> int:
     check_writable(Path(args.out), force=args.force)
     case_file = load_cases(args.cases)  # validated before anything compiles
     _setup_jax(args.device)
-    result = run_cases(case_file, args.out, images=not args.no_images, device=args.device, force=args.force)
+    result = run_cases(case_file, args.out, images=not args.no_images, device=args.device, force=args.force,
+                       backend=args.backend)
+    print(f"{result['simulator']} on {result['device']}")
     print(format_case_table(result))
     if result.get("images_note"):
         print(result["images_note"])
@@ -415,6 +417,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-images", action="store_true", help="skip the offscreen-rendered snapshots")
     p.add_argument("--force", action="store_true", help="overwrite an existing output file")
     p.add_argument("--device", choices=("cpu", "gpu"), help="JAX device (default: the GPU when JAX sees one)")
+    p.add_argument("--backend", choices=("auto", "mjx", "native"), default="auto", help="simulator (as for sweep: "
+                   "auto is MuJoCo C, float64, on a CPU and MJX on a GPU; MJX is float32 unless JAX_ENABLE_X64=1, "
+                   "which misjudges a hip-servo case near its edge, docs/quadruped_identification.md)")
     p.set_defaults(func=cmd_quadruped)
     p = sub.add_parser("identify", help="sweep the quadruped's open modelling choices over the paper's seven cases and "
                        "report which reproduce its outcomes (docs/quadruped_identification.md)", formatter_class=_Help)

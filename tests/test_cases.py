@@ -36,6 +36,7 @@ def test_cases_file_figures_and_images(run, mjx_run):
     assert f["data"]["delay_s"].tolist() == pytest.approx([0.0, 0.0, 0.012])
     assert f["attrs"]["format"] == "mjxsweep.quadruped_cases/1" and "mujoco" in f["attrs"]["versions"]
     assert json.loads(f["attrs"]["timings"])["compile_s"] > 0 and f["config"]["criteria"]["final_window_s"] == 0.3
+    assert f["attrs"]["simulator"] == run["simulator"] == "MJX (float32)"
     with xr.open_dataset(run["path"], engine="h5netcdf") as ds:
         assert ds["final_height_m"].dims == ("case",) and ds["base_height_m"].dims == ("case", "time_s")
         assert ds["final_height_m"].attrs["units"] == "m"
@@ -47,6 +48,15 @@ def test_cases_file_figures_and_images(run, mjx_run):
         assert [Path(p).name for p in run["images"][:2]] == ["quadruped_case101_t0.png", "quadruped_case101_t1.5.png"]
         assert all(Path(p).is_file() for p in run["images"]) and len(run["images"]) == 6
     assert [r["agrees_with_paper"] for r in run["rows"]] == [None, None, None]
+
+
+def test_cases_on_mujoco_c_name_their_simulator_and_agree_with_mjx(run, quad_case_file, tmp_path):
+    """`mjxsweep quadruped --backend native`: the same cases on MuJoCo C (float64), the simulator in the file."""
+    native = cases.run_cases(quad_case_file, tmp_path / "native.h5", images=False, backend="native")
+    assert native["simulator"] == read_cases_file(native["path"])["attrs"]["simulator"] == "MuJoCo C (float64)"
+    assert [r["viable"] for r in native["rows"]] == [r["viable"] for r in run["rows"]]
+    for a, b in zip(native["rows"], run["rows"]):
+        assert a["final_height_m"] == pytest.approx(b["final_height_m"], abs=1e-3)
 
 
 def test_calibrated_rest_angle_gives_the_legs_standing_knee():
