@@ -49,7 +49,8 @@ def main() -> None:
     print(f"first:  {args.first} ({a['device']}, jax_enable_x64 {a['x64']})")
     print(f"second: {args.second} ({b['device']}, jax_enable_x64 {b['x64']})")
     by = names.index(args.by)
-    print(f"\n| {args.by} | combinations | verdicts differing (of drops) | n_agree differing | best first | best second |")
+    print(f"\n| {args.by} | combinations | verdicts differing (of drops) | n_agree differing | best first "
+          "| best second |")
     print("| --- | --- | --- | --- | --- | --- |")
     for i, v in enumerate(a["axes"][args.by]):
         sl = (slice(None),) * by + (i,)
