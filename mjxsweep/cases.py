@@ -181,7 +181,8 @@ def simulate_cases(case_file: CaseFile, *, device: str | None = None, backend: s
     return {"metrics": res.metrics, "grid": grid, "base_height_m": res.outputs.heights,
             "pitch_deg": res.outputs.records["pitch_deg"], "roll_deg": res.outputs.records["roll_deg"],
             "snapshot_qpos": res.outputs.snapshots, "timings": res.timings, "device": res.device,
-            "simulator": simulator_name(res.backend), "mj_model": robot.load(cfg.model or None, timestep_s=cfg.timestep_s)}
+            "simulator": simulator_name(res.backend),
+            "mj_model": robot.load(cfg.model or None, timestep_s=cfg.timestep_s)}
 
 
 def _tri(v: bool | None) -> int:
