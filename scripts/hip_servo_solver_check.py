@@ -4,9 +4,11 @@ Each case of a case file on MuJoCo C (plain mj_step loop, mjxsweep.oracle, float
 the MJCF's own (the one MJX runs: CG with capped iterations), a converged Newton solve (the native backend's), a
 converged CG solve, and the converged Newton solve at half the time step (delays and periods kept in seconds). Per
 setting: the settling time (the engine's `metrics.settling_time`, the case file's band, around the final window's
-mean), the final base height and the largest base-height difference to the converged Newton solve. If the capped
-solve on C reproduces MJX's trajectory and the converged solves agree with each other, MJX's verdict is the capped
-solver's, not the model's.
+mean), the final base height, whether the base settled in time and high enough (the height rules of the verdict;
+the attitude, base-contact and knee rules need the engine) and the largest base-height difference to the converged
+Newton solve. If the capped solve on C reproduces MJX's trajectory and the converged solves agree with each other,
+MJX's verdict is the capped solver's, not the model's; if the solves disagree among themselves, the verdict is
+the numerics', not the model's (docs/quadruped_identification.md, "Solver robustness").
 
 Usage: python scripts/hip_servo_solver_check.py [CASE_FILE] [--cases 2,5] [--duration 10]
 """
@@ -61,8 +63,9 @@ def main():
     print(f"{cf.path}: hip servo kp {hip_kp:g}, active kd {first('active_kd_nms', 0.0):g}, one-way spring "
           f"{bool(first('spring_one_way', 0.0))}; {duration:g} s on MuJoCo C (float64); settling limit "
           f"{cfg.max_settling_s:g} s, band ±{cfg.settle_band_m * 1e3:g} mm")
-    print("| case | solver | settle s | final base height m | max abs dh to Newton mm | first dh > 1 mm at s |")
-    print("| --- | --- | --- | --- | --- | --- |")
+    print(f"| case | solver | settle s | final base height m | settled and high (≤ {cfg.max_settling_s:g} s, ≥ "
+          f"{cfg.min_final_height_m:g} m) | max abs dh to Newton mm | first dh > 1 mm at s |")
+    print("| --- | --- | --- | --- | --- | --- | --- |")
     for c in cf.cases:
         if only and c.case not in only:
             continue
@@ -85,7 +88,9 @@ def main():
             settle = float(settling_time(h, final, cfg.settle_band_m, 1e-3))
             dh = np.abs(h - ref)
             over = np.flatnonzero(dh > 1e-3)
-            print(f"| {c.case} | {name} | {settle:.3f} | {final:.4f} | {np.nanmax(dh) * 1e3:.2f} | "
+            high = settle <= cfg.max_settling_s and final >= cfg.min_final_height_m
+            print(f"| {c.case} | {name} | {settle:.3f} | {final:.4f} | {'yes' if high else 'no'} "
+                  f"| {np.nanmax(dh) * 1e3:.2f} | "
                   f"{'-' if over.size == 0 else format((over[0] + 1) * 1e-3, '.3f')} |", flush=True)
 
 
