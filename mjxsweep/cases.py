@@ -231,6 +231,16 @@ def run_cases(case_file: CaseFile | str | os.PathLike | None = None,
             "images": [str(p) for p in image_paths], "images_note": note, "case_file": case_file}
 
 
+def precision_note(case_file: CaseFile, simulator: str) -> str:
+    """One line when a verdict may be the simulator's, not the model's: hip servos on float32 MJX, whose case 2 of
+    the identified model settles past the limit where float64 and MuJoCo C land it
+    (docs/quadruped_identification.md); '' otherwise."""
+    if simulator != "MJX (float32)" or not any(kp > 0 for kp in case_file.config.hip_servo_kp):
+        return ""
+    return ("note: hip servos on float32 MJX can turn a verdict near its edge (docs/quadruped_identification.md); "
+            "check with --backend native (MuJoCo C, float64) or JAX_ENABLE_X64=1")
+
+
 def format_case_table(result: dict[str, Any]) -> str:
     """The verdict table of `run_cases` as Markdown (one row per case)."""
     head = ("| case | K_total | λ | Hz | delay ms | drop m | ours | paper | agree | status | final h m | settle s "

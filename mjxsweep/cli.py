@@ -24,7 +24,7 @@ from .boundary import DEFAULT_SPLIT, dry_run as boundary_dry_run, format_summary
 from .boundary_plots import plot_boundary_file
 from .calibration import calibrate_rest_angle
 from .chunkstore import partial_dir
-from .cases import format_case_table, load_cases, run_cases
+from .cases import format_case_table, load_cases, precision_note, run_cases
 from .identify import best_combinations, check_map_axes, load_spec, run_identification, summary
 from .compare import format_table as format_compare, run_compare, source_mode
 from .config import MODEL_AXES, PRESETS, ConfigError, MjxsweepError, load_toml, parse_spec
@@ -187,6 +187,8 @@ def cmd_quadruped(args: argparse.Namespace) -> int:
                        backend=args.backend)
     print(f"{result['simulator']} on {result['device']}")
     print(format_case_table(result))
+    if note := precision_note(case_file, result["simulator"]):
+        print(note)
     if result.get("images_note"):
         print(result["images_note"])
     return 0

@@ -59,6 +59,14 @@ def test_cases_on_mujoco_c_name_their_simulator_and_agree_with_mjx(run, quad_cas
         assert a["final_height_m"] == pytest.approx(b["final_height_m"], abs=1e-3)
 
 
+def test_a_hip_servo_case_file_on_float32_mjx_gets_a_precision_note():
+    identified, shipped = load_cases("quadruped_cases_identified.toml"), load_cases()
+    assert "--backend native" in cases.precision_note(identified, "MJX (float32)")
+    for case_file, simulator in [(identified, "MuJoCo C (float64)"), (identified, "MJX (float64)"),
+                                 (shipped, "MJX (float32)")]:
+        assert cases.precision_note(case_file, simulator) == ""
+
+
 def test_calibrated_rest_angle_gives_the_legs_standing_knee():
     cf = load_cases()
     quad = robot_config({"drop_height_m": [0.35], "duration_s": 3.0, "final_window_s": 0.4}, "quadruped")
