@@ -13,7 +13,9 @@ left() { echo $(( budget - ($(date +%s) - start) )); }
 mkdir -p "$out"
 export PYTHONUNBUFFERED=1
 nvidia-smi --query-gpu=name --format=csv,noheader 2>/dev/null
-run() { echo "+ $* ($(date -u +%T), $(left) s left)"; timeout $(( $(left) - 3 )) "$@" 2>&1 | tr '\r' '\n' \
+run() {  # a step that gets under 10 s is skipped (timeout 0 would mean no limit)
+  local t=$(( $(left) - 3 )); [ "$t" -ge 10 ] || { echo "- skipped (time is up): $*"; return 0; }
+  echo "+ $* ($(date -u +%T), $(left) s left)"; timeout "$t" "$@" 2>&1 | tr '\r' '\n' \
   | grep -v "it/s\]$\|s/it\]$\|round\]$\|cfg/s\]$\|s/cfg\]$"; }
 b="python3 -m mjxsweep boundary --preset dense --no-plots --force --quiet"
 if [ ! -f "$out/dense_cmp.json" ]; then

@@ -29,8 +29,11 @@ def load(path: str) -> dict:
     return out
 
 
+def text(v) -> str:
+    return v.decode().rsplit("/", 1)[-1] if isinstance(v, bytes) else f"{v:g}"
+
+
 def label(axes: dict, names: list[str], idx: tuple[int, ...]) -> str:
-    text = lambda v: v.decode().rsplit("/", 1)[-1] if isinstance(v, bytes) else f"{v:g}"
     return ", ".join(f"{name}={text(axes[name][i])}" for name, i in zip(names, idx))
 
 
@@ -56,7 +59,7 @@ def main() -> None:
         sl = (slice(None),) * by + (i,)
         va, vb = a["viable"][sl], b["viable"][sl]
         na, nb = a["n_agree"][sl], b["n_agree"][sl]
-        print(f"| {v:g} | {na.size} | {int((va != vb).sum())} of {va.size} | {int((na != nb).sum())} "
+        print(f"| {text(v)} | {na.size} | {int((va != vb).sum())} of {va.size} | {int((na != nb).sum())} "
               f"| {na.max()} | {nb.max()} |")
     for name, f in (("first", a), ("second", b)):
         hist = np.bincount(f["n_agree"].ravel(), minlength=8)

@@ -421,7 +421,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--device", choices=("cpu", "gpu"), help="JAX device (default: the GPU when JAX sees one)")
     p.add_argument("--backend", choices=("auto", "mjx", "native"), default="auto", help="simulator (as for sweep: "
                    "auto is MuJoCo C, float64, on a CPU and MJX on a GPU; MJX is float32 unless JAX_ENABLE_X64=1, "
-                   "which misjudges a hip-servo case near its edge, docs/quadruped_identification.md)")
+                   "and float32 MJX can misjudge a hip-servo case near its edge, docs/quadruped_identification.md)")
     p.set_defaults(func=cmd_quadruped)
     p = sub.add_parser("identify", help="sweep the quadruped's open modelling choices over the paper's seven cases and "
                        "report which reproduce its outcomes (docs/quadruped_identification.md)", formatter_class=_Help)
