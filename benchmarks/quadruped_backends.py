@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import argparse
 
-import jax
 import numpy as np
 
 from mjxsweep.cases import load_cases, simulate_cases
@@ -28,8 +27,8 @@ def main() -> None:
     case_file = load_cases(args.cases)
     runs = {b: simulate_cases(case_file, device=args.device, backend=b) for b in ("mjx", "native")}
     dt = case_file.config.timestep_s
-    precision = "float64" if jax.config.jax_enable_x64 else "float32"
-    print(f"{case_file.path}: MJX ({precision}) on {runs['mjx']['device']} against MuJoCo C")
+    print(f"{case_file.path}: {runs['mjx']['simulator']} on {runs['mjx']['device']} against "
+          f"{runs['native']['simulator']}")
     print("| case | MJX | settle s | MuJoCo C | settle s | max abs dh mm | first dh > 1 mm at s |")
     print("| --- | --- | --- | --- | --- | --- | --- |")
     for i, c in enumerate(case_file.cases):
