@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # The boundary search on the paper's 225 columns against the paper grid, side by side on one machine (BENCHMARKS.md,
-# docs/boundary.md): the default split, bisection (--split 2), the paper grid, and the two searches' λ* compared.
+# docs/boundary.md): the default split, bisection (--split 2), the paper grid, the two searches' λ* compared, and
+# MuJoCo C's stepping alone priced for the searches' simulations (benchmarks/cpu_floor.py).
 #   bash benchmarks/cpu_boundary.sh OUT_DIR [extra boundary flags]
 set -uo pipefail
 out=${1:?usage: cpu_boundary.sh OUT_DIR}
@@ -22,4 +23,6 @@ print(f"lam_star equal in {int(same.sum())} of {same.size} columns; transitions 
 for i in zip(*np.nonzero(~same)):
     print("  differs at", i, a["star"][i], b["star"][i], a["n_transitions"][i], b["n_transitions"][i])
 PY
+sims=$(python3 -c "import sys, h5py; print(' '.join('--sims %d' % h5py.File(p, 'r').attrs['n_simulations'] for p in sys.argv[1:]))" "$out/paper_boundary.h5" "$out/paper_boundary_split2.h5")
+run python3 benchmarks/cpu_floor.py $sims
 echo "done $(date -u +%T)"
