@@ -219,6 +219,8 @@ def _simulate(search: Search, grid: FlatGrid, label: str, *, store: BatchStore |
     for k in ("compile_s", "run_s"):
         stats[k] += float(stored[k])
     stats["batches"].append(int(grid.size))
+    stats["batch_simulations"].append(int(stored["n_simulated"]))
+    stats["batch_run_s"].append(round(float(stored["run_s"]), 4))
     return stored["viable"]
 
 
@@ -301,7 +303,8 @@ def search_boundary(search: Search, *, device: str | None = None, backend: str |
     keyed = f"{resolved}@{devs[0].platform}"
     columns = flat_grid(search.columns)
     stats: dict[str, Any] = {"n_simulations": 0, "n_configurations": 0, "compile_s": 0.0, "run_s": 0.0,
-                             "reused_batches": 0, "batches": [], "device": describe_devices(devs)}
+                             "reused_batches": 0, "batches": [], "batch_simulations": [],
+                             "batch_run_s": [], "device": describe_devices(devs)}
     t0 = time.perf_counter()
 
     def viable_of(label, cols, values):
@@ -379,6 +382,7 @@ def write_boundary(path: str | os.PathLike, result: dict[str, Any], attrs: dict[
                  "backend": result["backend"], "robot": search.config.robot,
                  "config_digest": config_digest(search.config),
                  "timings": {k: s[k] for k in ("compile_s", "run_s", "wall_s")}, "batches": s["batches"],
+                 "batch_simulations": s["batch_simulations"], "batch_run_s": s["batch_run_s"],
                  "reused_batches": s["reused_batches"], **attrs}
     return write_gridded(Path(path), FORMAT, axes, AXIS_UNITS, metrics, specs, STATUS_TABLE, search.config.to_dict(),
                          all_attrs, extra=extra)

@@ -128,6 +128,10 @@ def test_boundary_agrees_with_a_grid_of_the_same_engine(tmp_path):
     assert list(data["axes"]) == ["delay_s", "freq_hz", "duty"] and data["attrs"]["n_simulations"] > 0
     with h5py.File(res["path"]) as fh:
         assert fh["lam_star"].dims[0][0].name == "/delay_s" and fh.attrs["tol"] == 0.01
+    per_batch = {k: json.loads(data["attrs"][k]) for k in ("batches", "batch_simulations", "batch_run_s")}
+    assert {len(v) for v in per_batch.values()} == {res["stats"]["n_rounds"] + 1}  # the pre-scan, then each round
+    assert sum(per_batch["batch_simulations"]) == res["stats"]["n_simulations"]
+    assert all(t > 0 for t in per_batch["batch_run_s"]) and sum(per_batch["batch_run_s"]) <= res["stats"]["run_s"] + 1e-3
 
 
 def test_a_killed_search_resumes_to_the_same_file(tmp_path):
