@@ -23,6 +23,7 @@ print(f"lam_star equal in {int(same.sum())} of {same.size} columns; transitions 
 for i in zip(*np.nonzero(~same)):
     print("  differs at", i, a["star"][i], b["star"][i], a["n_transitions"][i], b["n_transitions"][i])
 PY
-sims=$(python3 -c "import sys, h5py; print(' '.join('--sims %d' % h5py.File(p, 'r').attrs['n_simulations'] for p in sys.argv[1:]))" "$out/paper_boundary.h5" "$out/paper_boundary_split2.h5")
+sims=$(set -e; python3 -c "import sys, h5py; print(' '.join('--sims %d' % h5py.File(p, 'r').attrs['n_simulations'] for p in sys.argv[1:]))" "$out/paper_boundary.h5" "$out/paper_boundary_split2.h5") || { echo "no search file to price"; exit 1; }
 run python3 benchmarks/cpu_floor.py $sims
+run python3 benchmarks/cpu_floor.py --nstep 1 $sims
 echo "done $(date -u +%T)"

@@ -1,12 +1,13 @@
 """What MuJoCo C's stepping alone costs on this machine, against a boundary search's simulations (docs/boundary.md).
 
 The native backend's floor: `mujoco.rollout` on all cores, the leg's native model (converged Newton, touch sensors),
-no controller and no metrics, the λ = 1 spring done by MuJoCo itself (a joint stiffness), batches of the engine's
-size, each released from the drop height and stepped over the whole horizon. Its cost per simulation-step, times
+no controller and no metrics, the λ = 1 spring done by MuJoCo itself (a joint stiffness), batches of 512 (by
+default), each released from the drop height and stepped over the whole horizon. Its cost per simulation-step, times
 the simulations of a search, is what the search would cost with zero overhead of its own:
 
     python benchmarks/cpu_floor.py                        # the pre-scan of the paper's 225 columns (after dedupe)
     python benchmarks/cpu_floor.py --sims 3880 --sims 3013   # e.g. a search's n_simulations (split 5, split 2)
+    python benchmarks/cpu_floor.py --nstep 1                 # one physics step per call, as the native backend calls it
 """
 
 from __future__ import annotations

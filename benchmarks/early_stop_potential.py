@@ -34,6 +34,7 @@ def main() -> None:
           f"{time.perf_counter() - t:.1f} s ({res.device})")
     plan, heights = res.plan, np.asarray(res.outputs.heights, np.float32)
     n_refs, n_steps = plan.n_refs, heights.shape[1]
+    assert n_refs == 1, "one drop height and K_total: one λ = 1 reference, so one band"
     runs = heights[n_refs:]
     viable = np.zeros(runs.shape[0], bool)
     viable[plan.run_of(np.arange(grid.size))] = res.metrics["viable"]
@@ -50,8 +51,8 @@ def main() -> None:
     print(f"band        {band * 1e3:.3f} mm (settle_band {cfg.settle_band} of the drop); limit "
           f"{cfg.max_settling_s} s (from step {first})")
     print(f"runs        {runs.shape[0]}: {int((~viable).sum())} fail, {int((early & ~viable).sum())} of them "
-          f"decided early (mean stop at step {stops[~viable].mean():.0f} of {n_steps}); landing runs decided: "
-          f"{int((early & viable).sum())}")
+          f"decided early, at step {stops[early & ~viable].mean():.0f} of {n_steps} on average (all failing runs: "
+          f"{stops[~viable].mean():.0f}); landing runs decided: {int((early & viable).sum())}")
     print(f"saved       {1 - stops.sum() / (runs.shape[0] * n_steps):.1%} of the pre-scan's simulation-steps")
 
 

@@ -158,4 +158,5 @@ def test_a_killed_search_resumes_to_the_same_file(tmp_path):
     a, b = read_boundary(out), read_boundary(whole)
     for k in ("star", "n_transitions", "lo", "hi", "up"):
         np.testing.assert_array_equal(a[k], b[k])
-    assert json.loads(a["attrs"]["batches"]) == json.loads(b["attrs"]["batches"])
+    for k in ("batches", "batch_simulations"):
+        assert json.loads(a["attrs"][k]) == json.loads(b["attrs"][k])
