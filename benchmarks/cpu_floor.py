@@ -22,8 +22,7 @@ import numpy as np
 from mujoco import rollout as mj_rollout
 
 from mjxsweep.backends import describe_devices, pick_devices, prepare
-from mjxsweep.boundary import _batch, make_search
-from mjxsweep.grid import flat_grid
+from mjxsweep.boundary import make_search, prescan_grid
 from mjxsweep.native import ROLLOUT_CHUNK
 from mjxsweep.plan import make_plan
 from mjxsweep.robots import get_robot, robot_config
@@ -32,10 +31,7 @@ from mjxsweep.robots import get_robot, robot_config
 def prescan_simulations(search) -> int:
     """Simulations of the search's pre-scan after the engine's dedupe, references included (as dry_run counts)."""
     cfg = search.columns
-    values = search.prescan_values()
-    cols = np.tile(np.arange(search.n_columns), values.size)
-    grid = _batch(search, flat_grid(cfg), cols, np.repeat(values, search.n_columns))
-    plan = make_plan(cfg, get_robot(cfg.robot), pick_devices("cpu"), grid)
+    plan = make_plan(cfg, get_robot(cfg.robot), pick_devices("cpu"), prescan_grid(search))
     return plan.n_runs + plan.n_refs
 
 

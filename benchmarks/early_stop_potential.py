@@ -15,8 +15,7 @@ import time
 
 import numpy as np
 
-from mjxsweep.boundary import _batch, make_search
-from mjxsweep.grid import flat_grid
+from mjxsweep.boundary import make_search, prescan_grid
 from mjxsweep.robots import robot_config
 from mjxsweep.sweep import run_sweep
 
@@ -25,9 +24,7 @@ def main() -> None:
     config = robot_config()
     search = make_search(config)
     cfg = search.columns
-    values = search.prescan_values()
-    cols = np.tile(np.arange(search.n_columns), values.size)
-    grid = _batch(search, flat_grid(cfg), cols, np.repeat(values, search.n_columns))
+    grid = prescan_grid(search)
     t = time.perf_counter()
     res = run_sweep(cfg, backend="native", progress=False, grid=grid, keep_outputs=True)
     print(f"pre-scan    {grid.size} configurations, {res.timings['n_simulated']} simulations, run "

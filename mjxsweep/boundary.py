@@ -198,6 +198,13 @@ def _batch(search: Search, columns: FlatGrid, cols: np.ndarray, values: np.ndarr
     return dataclasses.replace(g, delay_steps=values.astype(np.int32))
 
 
+def prescan_grid(search: Search) -> FlatGrid:
+    """The pre-scan's configurations, value-major as `rounds` simulates them (column c, value k at k·n_cols + c)."""
+    values = search.prescan_values()
+    cols = np.tile(np.arange(search.n_columns), values.size)
+    return _batch(search, flat_grid(search.columns), cols, np.repeat(values, search.n_columns))
+
+
 def _simulate(search: Search, grid: FlatGrid, label: str, *, store: BatchStore | None, resolved: str, device,
               backend, stats: dict[str, Any]) -> np.ndarray:
     """Viable (n,) of one batch, from the store when it was finished before."""
@@ -403,12 +410,11 @@ def dry_run(search: Search, *, device: str | None = None, backend: str = "auto")
     robot = get_robot(cfg.robot)
     devs = pick_devices(device)
     resolved = resolve_backend(backend, devs[0])
-    columns = flat_grid(cfg)
     values = search.prescan_values()
-    cols = np.tile(np.arange(search.n_columns), values.size)
-    plan = make_plan(cfg, robot, devs, _batch(search, columns, cols, np.repeat(values, search.n_columns)))
+    pre = prescan_grid(search)
+    plan = make_plan(cfg, robot, devs, pre)
     n_pre = plan.n_runs + plan.n_refs
-    per_round = search.n_columns * plan.n_runs / max(1, cols.size) + plan.n_refs
+    per_round = search.n_columns * plan.n_runs / max(1, pre.size) + plan.n_refs
     n_bis = int(round(search.sims_per_bracket * per_round))
     rate = ESTIMATED_THROUGHPUT.get((devs[0].platform, resolved), ESTIMATED_THROUGHPUT[("cpu", "mjx")]) * len(devs)
     total = n_pre + n_bis
@@ -418,7 +424,7 @@ def dry_run(search: Search, *, device: str | None = None, backend: str = "auto")
         + (" physics steps" if search.along == "delay" else "") + f", tol {search.effective_tol:g}{unit}",
         f"columns     {' x '.join(map(str, search.column_shape))} ({', '.join(search.column_dims)}) = "
         f"{search.n_columns}",
-        f"pre-scan    {values.size} values x {search.n_columns} columns = {cols.size} configurations, {n_pre} "
+        f"pre-scan    {values.size} values x {search.n_columns} columns = {pre.size} configurations, {n_pre} "
         f"simulations (after dedupe, with {plan.n_refs} λ = 1 references)",
         f"rounds      {search.n_rounds}, each splitting every bracket into {search.split}; ≈ {n_bis} simulations "
         "if every column has one transition",
