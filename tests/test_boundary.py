@@ -13,7 +13,7 @@ import h5py
 import numpy as np
 import pytest
 
-from mjxsweep.boundary import boundary_of, make_search, read_boundary, rounds, run_boundary
+from mjxsweep.boundary import boundary_of, dry_run, make_search, prescan_grid, read_boundary, rounds, run_boundary
 from mjxsweep.config import ConfigError
 from mjxsweep.robots import robot_config
 from mjxsweep.sweep import run_sweep
@@ -160,3 +160,14 @@ def test_a_killed_search_resumes_to_the_same_file(tmp_path):
         np.testing.assert_array_equal(a[k], b[k])
     for k in ("batches", "batch_simulations"):
         assert json.loads(a["attrs"][k]) == json.loads(b["attrs"][k])
+
+
+def test_dry_run_counts_the_prescan_it_would_simulate():
+    """--dry-run prices the pre-scan that `rounds` simulates: values × columns configurations, and after dedupe the
+    λ = 1 runs of all columns (no active controller) merged into one simulation."""
+    search = make_search(robot_config(SMALL | {"lam": [0.0, 1.0]}, "leg"), tol=0.01, prescan=5)
+    grid = prescan_grid(search)
+    assert grid.size == 5 * 6 and np.array_equal(np.unique(grid.lam), [0.0, 0.25, 0.5, 0.75, 1.0])
+    text = dry_run(search, device="cpu")
+    assert "5 values x 6 columns = 30 configurations" in text, text
+    assert "30 configurations, 26 simulations" in text, text  # 24 below λ = 1, one for the six λ = 1, one reference
