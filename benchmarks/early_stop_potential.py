@@ -17,7 +17,7 @@ import numpy as np
 
 from mjxsweep.boundary import make_search, prescan_grid
 from mjxsweep.robots import robot_config
-from mjxsweep.sweep import run_sweep
+from mjxsweep.sweep import bands, run_sweep
 
 
 def main() -> None:
@@ -35,17 +35,17 @@ def main() -> None:
     runs = heights[n_refs:]
     viable = np.zeros(runs.shape[0], bool)
     viable[plan.run_of(np.arange(grid.size))] = res.metrics["viable"]
-    band = np.float32(cfg.settle_band) * (np.float32(cfg.drop_height_m[0])
-                                          - np.float32(res.reference["verdict_reference_m"]))
+    ref_final = np.array([res.reference["verdict_reference_m"]], np.float32)
+    band = bands(cfg, plan, np.arange(n_refs, n_refs + runs.shape[0]), ref_final)  # per run, as the verdicts used
     # sample j is at t = (j + 1) dt; a sample outside the band from j on gives a settling time of (j + 2) dt
     late = (np.arange(n_steps) + 2).astype(np.float32) * np.float32(cfg.timestep_s) > np.float32(cfg.max_settling_s)
     first = int(np.argmax(late))
     after = runs[:, first:]
     spread = np.maximum.accumulate(after, axis=1) - np.minimum.accumulate(after, axis=1)
-    decided = spread > 2 * band * (1 + 1e-4)  # a margin over float32 rounding: decided only when certain
+    decided = spread > 2 * band[:, None] * (1 + 1e-4)  # a margin over float32 rounding: decided only when certain
     stops = np.where(decided.any(axis=1), first + np.argmax(decided, axis=1) + 1, n_steps)
     early = stops < n_steps
-    print(f"band        {band * 1e3:.3f} mm (settle_band {cfg.settle_band} of the drop); limit "
+    print(f"band        {band[0] * 1e3:.3f} mm (settle_band {cfg.settle_band} of the drop); limit "
           f"{cfg.max_settling_s} s (from step {first})")
     print(f"runs        {runs.shape[0]}: {int((~viable).sum())} fail, {int((early & ~viable).sum())} of them "
           f"decided early, at step {stops[early & ~viable].mean():.0f} of {n_steps} on average (all failing runs: "
