@@ -11,9 +11,9 @@ import json
 
 import numpy as np
 
-from mjxsweep.boundary import read_boundary
-from mjxsweep.claims import lowest_from_which_all
-from mjxsweep.storage import read_results
+from mjxsweep.studies.boundary import read_boundary
+from mjxsweep.analysis.claims import lowest_from_which_all
+from mjxsweep.storage.results import read_results
 
 
 def grid_star(lam: np.ndarray, viable: np.ndarray) -> np.ndarray:

@@ -10,7 +10,7 @@ import argparse
 
 import jax
 
-from mjxsweep.bench import bench_engine, write_json
+from mjxsweep.engine.bench import bench_engine, write_json
 from mjxsweep.robots import robot_config
 
 

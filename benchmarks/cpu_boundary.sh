@@ -15,7 +15,7 @@ run python3 -m mjxsweep sweep --out "$out/paper.h5" --no-plots --force --quiet
 run python3 - "$out/paper_boundary.h5" "$out/paper_boundary_split2.h5" <<'PY'
 import sys
 import numpy as np
-from mjxsweep.boundary import read_boundary
+from mjxsweep.studies.boundary import read_boundary
 a, b = (read_boundary(p) for p in sys.argv[1:3])
 same = (a["star"] == b["star"]) | (np.isnan(a["star"]) & np.isnan(b["star"]))
 print(f"lam_star equal in {int(same.sum())} of {same.size} columns; transitions {int(a['n_transitions'].sum())} "

@@ -21,10 +21,10 @@ import mujoco
 import numpy as np
 from mujoco import rollout as mj_rollout
 
-from mjxsweep.backends import describe_devices, pick_devices, prepare
-from mjxsweep.boundary import make_search, prescan_grid
-from mjxsweep.native import ROLLOUT_CHUNK
-from mjxsweep.plan import make_plan
+from mjxsweep.engine.backends import describe_devices, pick_devices, prepare
+from mjxsweep.studies.boundary import make_search, prescan_grid
+from mjxsweep.engine.native import ROLLOUT_CHUNK
+from mjxsweep.engine.plan import make_plan
 from mjxsweep.robots import get_robot, robot_config
 
 

@@ -19,10 +19,10 @@ from pathlib import Path
 
 import numpy as np
 
-from mjxsweep.bench import measure, write_json
-from mjxsweep.config import make_config
-from mjxsweep.grid import flat_grid
-from mjxsweep.pybullet_leg import drop_many
+from mjxsweep.engine.bench import measure, write_json
+from mjxsweep.core.config import make_config
+from mjxsweep.core.grid import flat_grid
+from mjxsweep.engine.pybullet_leg import drop_many
 
 
 def pybullet_grid(every: int, processes: int) -> tuple[float, int]:

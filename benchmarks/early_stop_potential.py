@@ -15,9 +15,10 @@ import time
 
 import numpy as np
 
-from mjxsweep.boundary import make_search, prescan_grid
+from mjxsweep.studies.boundary import make_search, prescan_grid
 from mjxsweep.robots import robot_config
-from mjxsweep.sweep import bands, run_sweep
+from mjxsweep.engine import run_sweep
+from mjxsweep.engine.sweep import bands
 
 
 def main() -> None:

@@ -13,7 +13,7 @@ import json
 import h5py
 import numpy as np
 
-from mjxsweep.config import MODEL_AXES
+from mjxsweep.core.config import MODEL_AXES
 
 AXES = ("model", "criterion", *MODEL_AXES, "drop_3_6_m")
 

@@ -19,8 +19,8 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-from mjxsweep.config import MODEL_AXES
-from mjxsweep.identify import identify, load_spec
+from mjxsweep.core.config import MODEL_AXES
+from mjxsweep.studies.identify import identify, load_spec
 
 
 def main() -> None:

@@ -12,7 +12,7 @@ import argparse
 
 import numpy as np
 
-from mjxsweep.cases import load_cases, simulate_cases
+from mjxsweep.studies.cases import load_cases, simulate_cases
 
 
 def verdict(viable) -> str:

@@ -17,7 +17,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-from mjxsweep.bench import measure, write_json
+from mjxsweep.engine.bench import measure, write_json
 
 CASES = {  # name -> command arguments (after `python -m mjxsweep`)
     "paper_cold": ["sweep", "--no-plots", "--quiet", "--force"],

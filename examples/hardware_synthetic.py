@@ -15,8 +15,8 @@ writes one CSV per drop (its configuration in the header) and a manifest.toml li
 import argparse
 import itertools
 
-from mjxsweep.compare import synthetic_drops, write_drop_set
-from mjxsweep.config import PRESETS
+from mjxsweep.studies.compare import synthetic_drops, write_drop_set
+from mjxsweep.core.config import PRESETS
 
 
 def main() -> None:

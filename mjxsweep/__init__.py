@@ -1,18 +1,29 @@
 """mjxsweep: how much passive compliance does a leg need to survive sensorimotor delays and low control rates?
 
-The public API, flat: build a config, run the sweep in memory or to a file, read and plot results. The names are
-loaded on first use (PEP 562), so that `mjxsweep._entry` can install the CLI's signal handlers before JAX is
+The public API, flat (docs/api.md): build a config, pick a machine, run the sweep in memory or to a file, read
+results. The names are
+loaded on first use (PEP 562), so that `mjxsweep.cli.entry` can install the CLI's signal handlers before JAX is
 imported (JAX's import runs Python callbacks that swallow a KeyboardInterrupt).
 """
 
 import importlib
 from importlib import metadata as _metadata
 
-_API = {"ConfigError": "config", "SweepConfig": "config", "make_config": "config", "parse_spec": "config",
-        "METRICS": "metrics", "Status": "metrics", "ROBOTS": "robots", "Robot": "robots", "get_robot": "robots",
-        "robot_config": "robots", "read_results": "storage", "run_sweep": "sweep", "simulate_points": "sweep",
-        "sweep_to_file": "sweep", "make_search": "boundary", "search_boundary": "boundary",
-        "read_boundary": "boundary"}
+_API = {
+    # the config: flat keys as in TOML files, grouped by concern (grid, settings, verdict, execution)
+    "ConfigError": "core.config", "MjxsweepError": "core.config", "SweepConfig": "core.config",
+    "parse_spec": "core.config", "make_config": "robots", "robot_config": "robots", "points": "core.grid",
+    # the robots
+    "ROBOTS": "robots", "Robot": "robots", "get_robot": "robots", "METRICS": "core.metrics", "Status": "core.metrics",
+    # the engine: pick a machine, price a batch, run it, keep what a SaveAt names
+    "Machine": "engine", "select": "engine", "Estimate": "engine", "estimate": "engine", "SaveAt": "engine",
+    "SweepResult": "engine", "Provenance": "engine", "run": "engine", "run_to_file": "engine",
+    "run_sweep": "engine", "sweep_to_file": "engine", "simulate_points": "engine", "validate": "engine",
+    # results on disk
+    "read_results": "storage", "StorageError": "storage",
+    # the boundary search
+    "make_search": "studies.boundary", "search_boundary": "studies.boundary", "read_boundary": "studies.boundary",
+}
 
 try:
     __version__ = _metadata.version("mjxsweep")

@@ -14,7 +14,7 @@
 # %% [markdown]
 # # The stability boundary at 1 kHz, finely resolved, against the analytic prediction
 #
-# **The fast path: search the boundary, do not grid it.** `mjxsweep.boundary` pre-scans every delay column at 11 λ
+# **The fast path: search the boundary, do not grid it.** `mjxsweep.studies.boundary` pre-scans every delay column at 11 λ
 # values, then bisects every bracket of every column in one batch per round, on the lattice λ = 0, 0.001, … 1: the
 # smallest λ from which the leg lands, per delay, exactly as a grid at step 0.001 would give it where the verdict
 # changes once inside a bracket, from a few percent of that grid's simulations (71 delays: about 1.5 % of 71 071).
@@ -30,9 +30,9 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 import mjxsweep
-from mjxsweep.boundary_plots import analytic_star
-from mjxsweep.link import analytic_viable, leg_pendulum
-from mjxsweep.plots import draw_map
+from mjxsweep.studies.boundary_plots import analytic_star
+from mjxsweep.analysis.link import analytic_viable, leg_pendulum
+from mjxsweep.plots.maps import draw_map
 
 tiny = os.environ.get("MJXSWEEP_NOTEBOOK_TINY") == "1"
 delay_ms = np.arange(0, 71, 35 if tiny else 1.0)
@@ -75,7 +75,7 @@ inside = (np.isnan(grid_star) & np.isnan(lam_star)) | ((lam_star <= grid_star + 
 print(f"searched λ* inside the grid's bracketing step in {inside.sum()} of {inside.size} delays")
 
 # %% [markdown]
-# The analytic side: the leg linearised at its standing equilibrium (`mjxsweep.link.leg_pendulum`), its
+# The analytic side: the leg linearised at its standing equilibrium (`mjxsweep.analysis.link.leg_pendulum`), its
 # sampled-data stability on the same grid, and the stricter "response" criterion (the linear leg scored by the
 # simulation's own settling-time and height rules).
 

@@ -26,7 +26,7 @@ from pathlib import Path
 import h5py
 import matplotlib.pyplot as plt
 
-from mjxsweep.cases import default_cases_path, format_case_table, run_cases
+from mjxsweep.studies.cases import default_cases_path, format_case_table, run_cases
 
 tiny = os.environ.get("MJXSWEEP_NOTEBOOK_TINY") == "1"
 cases = default_cases_path()

@@ -10,7 +10,7 @@ import json
 
 import numpy as np
 
-from mjxsweep.storage import read_results
+from mjxsweep.storage.results import read_results
 
 
 def compare(a_path: str, b_path: str, settle_margin: float = 0.02, height_margin: float = 1e-3) -> dict:

@@ -7,8 +7,8 @@ import sys
 
 import numpy as np
 
-from mjxsweep.claims import leg_claims
-from mjxsweep.storage import read_results
+from mjxsweep.analysis.claims import leg_claims
+from mjxsweep.storage.results import read_results
 
 
 def main(path: str) -> None:

@@ -1,6 +1,6 @@
 """Which simulator is right where MJX and MuJoCo C part (the hip servos of quadruped_cases_identified.toml)?
 
-Each case of a case file on MuJoCo C (plain mj_step loop, mjxsweep.oracle, float64) under several solver settings:
+Each case of a case file on MuJoCo C (plain mj_step loop, mjxsweep.engine.oracle, float64) under several solver settings:
 the MJCF's own (the one MJX runs: CG with capped iterations), a converged Newton solve (the native backend's), a
 converged CG solve, and the converged Newton solve at half the time step (delays and periods kept in seconds). Per
 setting: the settling time (the engine's `metrics.settling_time`, the case file's band, around the final window's
@@ -20,11 +20,11 @@ import math
 import mujoco
 import numpy as np
 
-from mjxsweep.cases import load_cases
-from mjxsweep.grid import on_steps, period_steps
-from mjxsweep.metrics import settling_time
-from mjxsweep.native import option_model
-from mjxsweep.oracle import plain_rollout
+from mjxsweep.studies.cases import load_cases
+from mjxsweep.core.grid import on_steps, period_steps
+from mjxsweep.core.metrics import settling_time
+from mjxsweep.engine.native import option_model
+from mjxsweep.engine.oracle import plain_rollout
 from mjxsweep.robots import get_robot
 
 NEWTON = (mujoco.mjtSolver.mjSOL_NEWTON, 100, 50, 1e-8)  # the native backend's converged solve

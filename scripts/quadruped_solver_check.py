@@ -1,4 +1,4 @@
-"""The quadruped's seven cases on MuJoCo C (plain mj_step loop, mjxsweep.oracle) with the shipped (capped) solver
+"""The quadruped's seven cases on MuJoCo C (plain mj_step loop, mjxsweep.engine.oracle) with the shipped (capped) solver
 and with a converged one: max |Δ base height| over the landing and over the whole run, and both verdicts' final
 heights. About 10 s on one core.
 
@@ -10,9 +10,9 @@ import math
 
 import numpy as np
 
-from mjxsweep.cases import load_cases
-from mjxsweep.grid import on_steps, period_steps
-from mjxsweep.oracle import plain_rollout
+from mjxsweep.studies.cases import load_cases
+from mjxsweep.core.grid import on_steps, period_steps
+from mjxsweep.engine.oracle import plain_rollout
 from mjxsweep.robots import get_robot
 
 

@@ -9,11 +9,11 @@ import math
 import mujoco
 import numpy as np
 
-from mjxsweep.config import make_config
-from mjxsweep.grid import on_steps, period_steps
-from mjxsweep.oracle import plain_rollout
+from mjxsweep.core.config import make_config
+from mjxsweep.core.grid import on_steps, period_steps
+from mjxsweep.engine.oracle import plain_rollout
 from mjxsweep.robots import get_robot
-from mjxsweep.sweep import simulate_points
+from mjxsweep.engine import simulate_points
 
 LEG = get_robot("leg")
 
@@ -40,7 +40,7 @@ def main():
     shipped = LEG.load().opt
     mjx_name = f"MJX {'Newton' if shipped.solver == NEWTON else 'CG'} {shipped.iterations}/{shipped.ls_iterations}"
     lam, delay, freq, duty = map(np.array, zip(*POINTS))
-    mjx_heights = simulate_points(cfg, lam, delay, freq, duty)  # the shipped model on MJX, float32
+    mjx_heights = simulate_points(cfg, lam, delay, freq, duty, backend="mjx")  # the shipped model on MJX, float32
     print("MuJoCo C (float64) with capped settings, and MJX with the shipped model's, against MuJoCo C Newton 100/50:")
     print(f"{'(λ, delay ms, Hz, duty)':30s} " + "".join(f"{name:>12s}" for name, *_ in SETTINGS) + f"{mjx_name:>16s}")
     for i, p in enumerate(POINTS):

@@ -4,9 +4,9 @@ os.environ.setdefault("JAX_PLATFORMS", "cpu")
 
 import pytest  # noqa: E402
 
-from mjxsweep.cases import QuadCase, load_cases, parse_cases, run_cases  # noqa: E402
-from mjxsweep.config import make_config  # noqa: E402
-from mjxsweep.sweep import run_sweep  # noqa: E402
+from mjxsweep.studies.cases import QuadCase, load_cases, parse_cases, run_cases  # noqa: E402
+from mjxsweep.core.config import make_config  # noqa: E402
+from mjxsweep.engine import run_sweep  # noqa: E402
 
 # Quadruped rows of the shared cases run: λ = 1 passive; the same stiffness as an undelayed 1 kHz motor; a delayed,
 # duty-cycled hybrid.
@@ -24,7 +24,7 @@ def small_config():
 
 @pytest.fixture(scope="session")
 def small_sweep(small_config):
-    return run_sweep(small_config, progress=False)
+    return run_sweep(small_config, backend="mjx", progress=False)
 
 
 @pytest.fixture(scope="session")
@@ -41,4 +41,5 @@ def quad_case_file():
 @pytest.fixture(scope="session")
 def quad_cases(quad_case_file, tmp_path_factory):
     """`run_cases` end to end (one MJX batch through the engine, HDF5, figures, images) on QUAD_POINTS, 1.5 s."""
-    return run_cases(quad_case_file, tmp_path_factory.mktemp("cases") / "quadruped_cases.h5", images=True)
+    return run_cases(quad_case_file, tmp_path_factory.mktemp("cases") / "quadruped_cases.h5", images=True,
+                     backend="mjx")

@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 import scipy.linalg
 
-from mjxsweep import analysis as an
-from mjxsweep import analysis_report as rep
+from mjxsweep.analysis import pendulum as an
+from mjxsweep.analysis import report as rep
 
 PAPER = an.PendulumParams.paper()
 # The simulated leg bent at 0.8 rad (0.6 kg at the hip, 0.16 m segments, the simulation's K_total): gravity
@@ -64,7 +64,7 @@ def rightmost_root(inertia, damping, k_passive, k_active, mgl, tau) -> complex:
 
 
 def simulate_sampled(inertia, damping, k_passive, k_active, mgl, delay_s, freq_hz, duty, dt, min_on_s, t_end):
-    """θ at every physics step of the sampled loop, written out as the controller's rule (mjxsweep.controller):
+    """θ at every physics step of the sampled loop, written out as the controller's rule (mjxsweep.core.controller):
     a ring of recorded angles, since_arrival = i − D, active iff since_arrival >= 0 and (since_arrival mod P) < A,
     command from the sample at step since_arrival − phase. Exact ZOH step of the plant (matrix exponential)."""
     period = max(int(math.floor(1 / (freq_hz * dt) + 0.5)), 1)
@@ -198,7 +198,7 @@ def test_pade_critical_delay_matches_pole_scan(case):
     assert result["pade_critical_delay_s"][0] == pytest.approx(hi, rel=1e-7)
 
 
-# The leg's own linearisation (mjxsweep.link.leg_pendulum of the default config, rounded): docs/analysis.md.
+# The leg's own linearisation (mjxsweep.analysis.link.leg_pendulum of the default config, rounded): docs/analysis.md.
 LEG_MUJOCO = an.PendulumParams(inertia=1.095e-3, damping=0.0525, k_total=1.6717, mgl=-0.406)
 
 

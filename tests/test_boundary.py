@@ -13,10 +13,10 @@ import h5py
 import numpy as np
 import pytest
 
-from mjxsweep.boundary import boundary_of, dry_run, make_search, prescan_grid, read_boundary, rounds, run_boundary
-from mjxsweep.config import ConfigError
+from mjxsweep.studies.boundary import boundary_of, dry_run, make_search, prescan_grid, read_boundary, rounds, run_boundary
+from mjxsweep.core.config import ConfigError
 from mjxsweep.robots import robot_config
-from mjxsweep.sweep import run_sweep
+from mjxsweep.engine import run_sweep
 
 
 def synthetic(search, truth):

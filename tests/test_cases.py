@@ -7,11 +7,11 @@ from pathlib import Path
 
 import pytest
 
-from mjxsweep import cases
-from mjxsweep.calibration import drop_reference
-from mjxsweep.cases import default_cases_path, load_cases, parse_cases, read_cases_file
-from mjxsweep.config import ConfigError
-from mjxsweep.identify import load_spec
+from mjxsweep.studies import cases
+from mjxsweep.studies.calibration import drop_reference
+from mjxsweep.studies.cases import default_cases_path, load_cases, parse_cases, read_cases_file
+from mjxsweep.core.config import ConfigError
+from mjxsweep.studies.identify import load_spec
 from mjxsweep.robots import get_robot, robot_config
 
 STANDING_KNEE_DEG = 30.20  # the λ = 1 single leg's standing knee flexion, the quadruped's calibration target

@@ -12,7 +12,7 @@ import h5py
 import numpy as np
 import pytest
 
-from mjxsweep.cli import main
+from mjxsweep.cli.commands import main
 
 TINY = ["--lam", "0,0.5,1", "--delay-ms", "0,40", "--freq-hz", "100,1000", "--duty", "1", "--duration", "0.8"]
 
@@ -202,7 +202,7 @@ def test_cli_turns_gpu_preallocation_off_unless_set(given, expected):
     env = {k: v for k, v in os.environ.items() if k != "XLA_PYTHON_CLIENT_PREALLOCATE"}
     if given is not None:
         env["XLA_PYTHON_CLIENT_PREALLOCATE"] = given
-    code = ("import os; from mjxsweep.cli import _setup_jax; _setup_jax(None); "
+    code = ("import os; from mjxsweep.cli.commands import _setup_jax; _setup_jax(None); "
             "print(os.environ['XLA_PYTHON_CLIENT_PREALLOCATE'])")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=120, check=True)
     assert out.stdout.strip().splitlines()[-1] == expected

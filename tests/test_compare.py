@@ -10,12 +10,12 @@ import warnings
 import numpy as np
 import pytest
 
-from mjxsweep import compare as cmp
-from mjxsweep.cli import main
-from mjxsweep.compare import (GOOD_PCT, best_offset, compare_measured, drop_file_name, e_sim2real, judge_measured,
+from mjxsweep.studies import compare as cmp
+from mjxsweep.cli.commands import main
+from mjxsweep.studies.compare import (GOOD_PCT, best_offset, compare_measured, drop_file_name, e_sim2real, judge_measured,
                               load_drops, plot_map, run_compare, synthetic_drops, write_drop_set, write_measured)
-from mjxsweep.config import PRESETS, ConfigError, make_config
-from mjxsweep.grid import flat_grid
+from mjxsweep.core.config import PRESETS, ConfigError, make_config
+from mjxsweep.core.grid import flat_grid
 from mjxsweep.robots import robot_config
 
 SETTINGS = {"duration_s": 1.2}  # short drops keep the tests quick; the verdict needs max_settling + final window
@@ -200,7 +200,7 @@ def test_bad_input_is_one_error_naming_the_field_before_any_simulation(tmp_path,
     def no_simulation(*a, **k):
         raise AssertionError("simulated before validating")
 
-    monkeypatch.setattr(cmp, "run_sweep", no_simulation)
+    monkeypatch.setattr(cmp, "run", no_simulation)
     for make, overrides, fragment in _bad_inputs(tmp_path):
         with pytest.raises(ConfigError, match=re.escape(fragment)):
             run_compare(make(), overrides, plot_path=None)

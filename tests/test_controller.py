@@ -7,9 +7,9 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from mjxsweep.controller import ControlParams, controller_init, controller_step
-from mjxsweep.grid import on_steps, period_steps
-from mjxsweep.oracle import QueueController
+from mjxsweep.core.controller import ControlParams, controller_init, controller_step
+from mjxsweep.core.grid import on_steps, period_steps
+from mjxsweep.engine.oracle import QueueController
 
 
 def jax_torques(q, k_active, q_ref, delay, period, on, limit, history_len, d_active=0.0, qd=None):

@@ -13,14 +13,14 @@ import mujoco
 import numpy as np
 import pytest
 
-from mjxsweep import fast_step as fs
-from mjxsweep._mjx import mjx
-from mjxsweep.bench import random_points
-from mjxsweep.config import make_config
-from mjxsweep.fast_step import MAX_UNROLLED, FastOptions, cho_solve_upper, cholesky_upper, fast_step
+from mjxsweep.engine import fast_step as fs
+from mjxsweep.engine._mjx import mjx
+from mjxsweep.engine.bench import random_points
+from mjxsweep.core.config import make_config
+from mjxsweep.engine.fast_step import MAX_UNROLLED, FastOptions, cho_solve_upper, cholesky_upper, fast_step
 from mjxsweep.robots import get_robot
-from mjxsweep.rollout import physics_step
-from mjxsweep.backends import prepare, run_params, simulate_chunk
+from mjxsweep.engine.rollout import physics_step
+from mjxsweep.engine.backends import prepare, run_params, simulate_chunk
 
 CHOLESKY_CALL = re.compile(r"custom_call @?\w*(potrf|trsm|cholesky)", re.IGNORECASE)
 

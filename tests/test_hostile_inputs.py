@@ -5,7 +5,7 @@ import os
 
 import pytest
 
-from mjxsweep.cli import main
+from mjxsweep.cli.commands import main
 
 TINY = ["--lam", "1", "--delay-ms", "0", "--freq-hz", "1000", "--duty", "1", "--duration", "0.3"]
 CASES = [  # (subcommand and flags, a fragment the one line must contain)
@@ -94,7 +94,7 @@ def test_help_shows_no_empty_defaults(capsys):
 
 
 def test_a_bug_is_not_disguised_as_a_user_error(monkeypatch):
-    import mjxsweep.cli as cli
+    import mjxsweep.cli.commands as cli
 
     monkeypatch.setattr(cli, "dry_run_report", lambda *a, **k: 1 / 0)
     with pytest.raises(ZeroDivisionError):

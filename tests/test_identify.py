@@ -13,12 +13,12 @@ import h5py
 import numpy as np
 import pytest
 
-from mjxsweep.config import ConfigError
-from mjxsweep.grid import points
-from mjxsweep.identify import (CRITERIA, case_pairs, combination_columns, format_report, load_spec, run_identification,
+from mjxsweep.core.config import ConfigError
+from mjxsweep.core.grid import points
+from mjxsweep.studies.identify import (CRITERIA, case_pairs, combination_columns, format_report, load_spec, run_identification,
                                summary)
 from mjxsweep.robots import robot_config
-from mjxsweep.sweep import run_sweep
+from mjxsweep.engine import run_sweep
 
 # (case, λ, delay ms, Hz, drop m): short 1.5 s drops under the leg's rules, where damping and kd change verdicts
 CASES = [(1, 1.0, 0, 1000, 0.7), (2, 1.0, 0, 1000, 1.0), (3, 0.0, 0, 1000, 1.0), (4, 0.0, 17, 1000, 1.0),
@@ -152,7 +152,7 @@ def test_bad_option_value_names_the_option(tmp_path):
 
 
 def test_leg_claims_on_synthetic_maps():
-    from mjxsweep.claims import leg_claims
+    from mjxsweep.analysis.claims import leg_claims
     lam, delay, freq = np.array([0.0, 0.5, 0.7, 1.0]), np.array([0.0, 25.0, 30.0, 60.0, 70.0]), np.array([100.0, 1000.0])
     v = np.ones((4, 5, 2, 3), bool)
     v[0, 2:, 1, :] = False  # λ = 0 fails from 30 ms at 1 kHz

@@ -14,9 +14,9 @@ import mujoco
 import numpy as np
 import pytest
 
-from mjxsweep import analysis as an
-from mjxsweep import link
-from mjxsweep.config import make_config
+from mjxsweep.analysis import pendulum as an
+from mjxsweep.analysis import link
+from mjxsweep.core.config import make_config
 from mjxsweep.robots import get_robot
 
 LEG = get_robot("leg")

@@ -6,7 +6,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from mjxsweep.metrics import (PRECEDENCE, Criteria, Status, accumulate, accumulators_init, reduce_init, reduce_step,
+from mjxsweep.core.metrics import (PRECEDENCE, Criteria, Status, accumulate, accumulators_init, reduce_init, reduce_step,
                               settling_time, status_of, summarize)
 
 DT = 1e-3

@@ -7,7 +7,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from mjxsweep.program_cache import compiled_program, export_platform, program_key
+from mjxsweep.engine.program_cache import compiled_program, export_platform, program_key
 
 pytest.importorskip("flatbuffers")
 

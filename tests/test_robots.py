@@ -13,8 +13,8 @@ import pytest
 
 from mjxsweep.robots import ROBOTS, Layout, Robot, robot_config
 from mjxsweep.robots.base import find, knee_chain
-from mjxsweep.storage import read_results
-from mjxsweep.sweep import run_sweep, sweep_to_file
+from mjxsweep.storage.results import read_results
+from mjxsweep.engine import run_sweep, sweep_to_file
 
 NEEDS = "the biped needs a slide joint 'rail', hinges 'L_hip', 'L_knee', 'R_hip', 'R_knee', geoms 'L_foot', 'R_foot'"
 

@@ -1,5 +1,5 @@
 """The rollout of every robot against its independent reference: MJX against MuJoCo C (`mujoco.mj_step` with the
-plain-Python event-queue controller, mjxsweep.oracle) on the same model, one named tolerance per robot."""
+plain-Python event-queue controller, mjxsweep.engine.oracle) on the same model, one named tolerance per robot."""
 
 import math
 
@@ -8,13 +8,13 @@ import numpy as np
 import pytest
 
 from conftest import QUAD_POINTS
-from mjxsweep.cases import read_cases_file
-from mjxsweep.config import make_config
-from mjxsweep.grid import on_steps, period_steps
-from mjxsweep.oracle import plain_rollout
+from mjxsweep.studies.cases import read_cases_file
+from mjxsweep.core.config import make_config
+from mjxsweep.core.grid import on_steps, period_steps
+from mjxsweep.engine.oracle import plain_rollout
 from mjxsweep.robots import get_robot
 from mjxsweep.robots.quadruped import pitch_roll
-from mjxsweep.sweep import simulate_points
+from mjxsweep.engine import simulate_points
 
 LEG, QUAD = get_robot("leg"), get_robot("quadruped")
 
@@ -39,7 +39,7 @@ def config():
 @pytest.fixture(scope="module")
 def mjx_heights(config):
     lam, delay, freq, duty = map(np.array, zip(*ALL_POINTS))
-    return simulate_points(config, lam, delay, freq, duty)
+    return simulate_points(config, lam, delay, freq, duty, backend="mjx")
 
 
 def steps(config, delay_ms, freq, duty):
@@ -79,12 +79,12 @@ def test_leg_model_mass_and_geometry():
 
 
 def test_lambda_one_ignores_controller_timing(config):
-    h = simulate_points(config, [1.0] * 4, [0, 30, 70, 45], [1000, 20, 50, 250], [1.0, 0.25, 0.5, 1.0])
+    h = simulate_points(config, [1.0] * 4, [0, 30, 70, 45], [1000, 20, 50, 250], [1.0, 0.25, 0.5, 1.0], backend="mjx")
     np.testing.assert_array_equal(h[1:], np.broadcast_to(h[0], h[1:].shape))
 
 
 def test_lambda_zero_without_delay_matches_lambda_one(config):
-    h = simulate_points(config, [1.0, 0.0], [0, 0], [1000, 1000], [1.0, 1.0])
+    h = simulate_points(config, [1.0, 0.0], [0, 0], [1000, 1000], [1.0, 1.0], backend="mjx")
     # same total stiffness: the one-step sampling of the motor is the only difference
     assert np.max(np.abs(h[0] - h[1])) < 2e-3
 
@@ -210,8 +210,8 @@ def option_config():
 
 
 def option_columns(config):
-    from mjxsweep.config import MODEL_AXES
-    from mjxsweep.grid import OPTION_DEFAULTS
+    from mjxsweep.core.config import MODEL_AXES
+    from mjxsweep.core.grid import OPTION_DEFAULTS
     lam, delay, freq, opts = zip(*OPTION_POINTS)
     cols = {k: np.array([o.get(k, OPTION_DEFAULTS[k]) for o in opts]) for k in MODEL_AXES}
     return dict(lam=np.array(lam), delay_ms=np.array(delay), freq_hz=np.array(freq), duty=1.0,
@@ -260,8 +260,8 @@ def test_model_options_change_the_landing(option_config):
     """Each option does something: a point with it differs from the same point without it."""
     cols = option_columns(option_config)
     base = {k: v for k, v in cols.items() if k in ("lam", "delay_ms", "freq_hz", "duty", "drop_height_m")}
-    heights = simulate_points(option_config, **cols)
-    plain = simulate_points(option_config, **base)
+    heights = simulate_points(option_config, backend="mjx", **cols)
+    plain = simulate_points(option_config, backend="mjx", **base)
     for i, (_, _, _, opts) in enumerate(OPTION_POINTS):
         assert np.max(np.abs(heights[i] - plain[i])) > 1e-4, f"{opts} changed nothing"
 

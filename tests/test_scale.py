@@ -9,10 +9,10 @@ import h5py
 import numpy as np
 import pytest
 
-from mjxsweep.config import ConfigError, make_config
-from mjxsweep.grid import shard_range
-from mjxsweep.storage import StorageError, merge_shards
-from mjxsweep.sweep import run_sweep, sweep_to_file
+from mjxsweep.core.config import ConfigError, make_config
+from mjxsweep.core.grid import shard_range
+from mjxsweep.storage.results import StorageError, merge_shards
+from mjxsweep.engine import run_sweep, sweep_to_file
 
 TINY = {"lam": [0.0, 0.5, 1.0], "delay_ms": [0.0, 40.0], "freq_hz": [100.0, 1000.0], "duty": [1.0], "duration_s": 0.8}
 
@@ -62,8 +62,8 @@ def test_shards_merge_into_the_full_file(tmp_path):
 
 SHARDED = textwrap.dedent("""
     import numpy as np, jax
-    from mjxsweep.config import make_config
-    from mjxsweep.sweep import run_sweep
+    from mjxsweep.core.config import make_config
+    from mjxsweep.engine import run_sweep
     assert len(jax.devices()) == 2, jax.devices()
     cfg = make_config({tiny!r})
     one = run_sweep(cfg, backend="mjx", progress=False, n_devices=1)
@@ -90,8 +90,8 @@ def test_pybullet_baseline_is_the_same_landing():
     pytest.importorskip("pybullet")
     import math
 
-    from mjxsweep.oracle import plain_rollout
-    from mjxsweep.pybullet_leg import PyBulletLeg
+    from mjxsweep.engine.oracle import plain_rollout
+    from mjxsweep.engine.pybullet_leg import PyBulletLeg
     from mjxsweep.robots import get_robot
 
     cfg = make_config({"duration_s": 1.0})
@@ -108,7 +108,7 @@ def test_pybullet_baseline_is_the_same_landing():
 def test_bench_runs_a_batch_in_chunks():
     import jax
 
-    from mjxsweep.bench import bench_engine, run_bench
+    from mjxsweep.engine.bench import bench_engine, run_bench
 
     row = bench_engine(10, make_config({"duration_s": 0.1, "final_window_s": 0.05}), "mjx", jax.devices("cpu"),
                        repeats=1, chunk=4)
@@ -122,7 +122,7 @@ def test_gpu_chunk_is_capped_by_the_fastest_size_and_by_free_memory():
     from types import SimpleNamespace
 
     from mjxsweep.robots import get_robot
-    from mjxsweep.plan import auto_chunk_limit, bytes_per_config
+    from mjxsweep.engine.plan import auto_chunk_limit, bytes_per_config
 
     leg, quad = get_robot("leg"), get_robot("quadruped")
     gpu = lambda limit, used=0: SimpleNamespace(platform="gpu",

@@ -8,13 +8,13 @@ import mujoco
 import numpy as np
 import pytest
 
-from mjxsweep.calibration import drop_reference
-from mjxsweep.cli import main
-from mjxsweep.config import ConfigError
-from mjxsweep.link import leg_pendulum
+from mjxsweep.studies.calibration import drop_reference
+from mjxsweep.cli.commands import main
+from mjxsweep.core.config import ConfigError
+from mjxsweep.analysis.link import leg_pendulum
 from mjxsweep.robots import get_robot, robot_config
 from mjxsweep.robots.scaled_leg import REFERENCE_MASS_KG, scaled_leg
-from mjxsweep.scaling import animal_delay_s, make_scaling, parse_masses, read_scaling
+from mjxsweep.studies.scaling import animal_delay_s, make_scaling, parse_masses, read_scaling
 
 XML_REL = 5e-6  # scaled model quantities: MuJoCo's XML writer (MjSpec.to_xml) keeps 6 significant digits
 

@@ -3,11 +3,11 @@
 import numpy as np
 import pytest
 
-from mjxsweep.calibration import calibrate_rest_angle, drop_reference
-from mjxsweep.cli import main
-from mjxsweep.config import ConfigError
+from mjxsweep.studies.calibration import calibrate_rest_angle, drop_reference
+from mjxsweep.cli.commands import main
+from mjxsweep.core.config import ConfigError
 from mjxsweep.robots import robot_config
-from mjxsweep.sensitivity import Alternative, alternatives, format_table, run_sensitivity
+from mjxsweep.studies.sensitivity import Alternative, alternatives, format_table, run_sensitivity
 
 TINY = {"lam": [0.0, 0.7, 1.0], "delay_ms": [0.0, 30.0], "freq_hz": [1000.0], "duty": [1.0], "duration_s": 1.0}
 

@@ -5,13 +5,13 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from mjxsweep.config import make_config
-from mjxsweep.metrics import Status
-from mjxsweep._mjx import mjx
-from mjxsweep.grid import points
+from mjxsweep.core.config import make_config
+from mjxsweep.core.metrics import Status
+from mjxsweep.engine._mjx import mjx
+from mjxsweep.core.grid import points
 from mjxsweep.robots import get_robot
-from mjxsweep.backends import prepare, run_params, simulate_chunk
-from mjxsweep.sweep import run_sweep
+from mjxsweep.engine.backends import prepare, run_params, simulate_chunk
+from mjxsweep.engine import run_sweep
 
 
 def grid_metric(result, name):
@@ -57,19 +57,19 @@ def test_status_is_consistent_with_metrics(small_sweep, small_config):
 
 
 def test_same_size_grid_does_not_recompile(small_config, monkeypatch):
-    import mjxsweep.backends as sweep_module
+    import mjxsweep.engine.backends as sweep_module
 
     traces = []
     real = sweep_module.rollout
     monkeypatch.setattr(sweep_module, "rollout", lambda *a: traces.append(1) or real(*a))  # runs only when tracing
     first = make_config({**small_config.to_dict(), "duration_s": 0.7})  # a shape no other test compiles
-    run_sweep(first, progress=False)
+    run_sweep(first, backend="mjx", progress=False)
     assert traces, "the counter must see the first trace"
     n = len(traces)
     # other values, as many distinct simulations (19: both grids have λ = 1 and a 1 kHz rate, see grid.run_starts)
     other = make_config({**first.to_dict(), "lam": [0.1, 0.6, 1.0], "delay_ms": [5.0, 15.0, 35.0],
                          "freq_hz": [100.0, 1000.0]})
-    res = run_sweep(other, progress=False)
+    res = run_sweep(other, backend="mjx", progress=False)
     assert len(traces) == n, "a second grid of the same size was traced (and compiled) again"
     assert res.metrics["viable"].shape == (36,)
 
@@ -96,13 +96,13 @@ def test_diverging_configuration_is_frozen_and_isolated():
 
 
 def test_same_inputs_same_outputs(small_sweep, small_config):
-    again = run_sweep(small_config, progress=False)
+    again = run_sweep(small_config, backend="mjx", progress=False)
     for k, v in small_sweep.metrics.items():
         np.testing.assert_array_equal(v, again.metrics[k], err_msg=k)
 
 
 def test_identical_neighbours_form_runs():
-    from mjxsweep.grid import flat_grid, run_starts
+    from mjxsweep.core.grid import flat_grid, run_starts
 
     assert len(run_starts(flat_grid(make_config({})))) == 3901  # paper grid: 4725 configurations
     # one (λ, delay) block: 1 kHz has one window whatever the duty; 250 Hz windows 1, 2, 4 steps; 0.3 and 0.25 round alike
@@ -115,7 +115,7 @@ def test_identical_neighbours_form_runs():
 
 
 def test_dedupe_gives_the_same_metrics_as_simulating_everything(small_config, small_sweep):
-    full = run_sweep(small_config, progress=False, dedupe=False)
+    full = run_sweep(small_config, backend="mjx", progress=False, dedupe=False)
     assert full.timings["n_simulated"] == small_config.n_configs + 1
     assert small_sweep.timings["n_simulated"] == 20  # 19 distinct + the reference
     for k, v in full.metrics.items():
@@ -129,7 +129,7 @@ def test_dedupe_gives_the_same_metrics_as_simulating_everything(small_config, sm
 def test_program_cache_skips_tracing_on_a_rerun(small_config, tmp_path, monkeypatch):
     import jax
 
-    import mjxsweep.backends as sweep_module
+    import mjxsweep.engine.backends as sweep_module
 
     pytest.importorskip("flatbuffers")
     traces = []
@@ -139,11 +139,11 @@ def test_program_cache_skips_tracing_on_a_rerun(small_config, tmp_path, monkeypa
     jax.config.update("jax_compilation_cache_dir", str(tmp_path))
     try:
         cfg = make_config({**small_config.to_dict(), "duration_s": 0.4, "final_window_s": 0.1})
-        first = run_sweep(cfg, progress=False)
+        first = run_sweep(cfg, backend="mjx", progress=False)
         assert len(traces) == 1 and len(list((tmp_path / "mjxsweep-programs").glob("leg-rollout-*"))) == 1
-        again = run_sweep(cfg, progress=False)
+        again = run_sweep(cfg, backend="mjx", progress=False)
         assert len(traces) == 1, "the exported program was not reused"
-        other = run_sweep(make_config({**cfg.to_dict(), "duration_s": 0.5}), progress=False)
+        other = run_sweep(make_config({**cfg.to_dict(), "duration_s": 0.5}), backend="mjx", progress=False)
         assert len(traces) == 2  # another horizon is another program
     finally:
         jax.config.update("jax_compilation_cache_dir", before)
@@ -155,8 +155,9 @@ def test_program_cache_skips_tracing_on_a_rerun(small_config, tmp_path, monkeypa
 def test_more_references_than_kept_trajectories_per_chunk(tmp_path):
     """A swept model can need thousands of λ = 1 references (one per drop height here); only the first
     MAX_REF_TRAJ keep a trajectory, and every reference is stored and scores its configurations."""
-    from mjxsweep.storage import read_results
-    from mjxsweep.sweep import MAX_REF_TRAJ, sweep_to_file
+    from mjxsweep.storage.results import read_results
+    from mjxsweep.engine import sweep_to_file
+    from mjxsweep.engine.sweep import MAX_REF_TRAJ
     cfg = make_config({"lam": [0.5, 1.0], "delay_ms": [0.0], "freq_hz": [1000.0], "duty": [1.0], "duration_s": 0.3,
                        "final_window_s": 0.1, "drop_height_m": [round(0.43 + 0.002 * i, 4) for i in range(70)]})
     sweep_to_file(cfg, tmp_path / "refs.h5", backend="native", progress=False)

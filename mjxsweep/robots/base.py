@@ -17,7 +17,7 @@ import jax
 import mujoco
 import numpy as np
 
-from ..config import MjxsweepError
+from ..core.config import MjxsweepError, SweepConfig, Threshold
 
 
 class ModelError(MjxsweepError, ValueError):
@@ -130,7 +130,7 @@ class Robot:
     defaults: ClassVar[dict[str, Any]] = {}  # SweepConfig values that differ from the leg's (the paper's)
     tracked: ClassVar[tuple[Tracked, ...]] = ()
     failure_rules: ClassVar[tuple[Failure, ...]] = ()
-    criteria_fields: ClassVar[tuple[str, ...]] = ()  # SweepConfig thresholds that `failures` reads
+    thresholds: ClassVar[dict[str, Threshold]] = {}  # the robot's own verdict limits that `failures` reads
     working_set_bytes: ClassVar[int] = 12 * 1024  # XLA memory per configuration besides the height trajectory
     cpu_chunk: ClassVar[int] = 8192  # largest chunk on a CPU
     gpu_chunk: ClassVar[int] = 65_536  # largest chunk on a GPU (device memory may cap it lower)
@@ -159,8 +159,13 @@ class Robot:
 
     def failures(self, layout: Layout, metrics: dict[str, jax.Array], thresholds: dict[str, jax.Array]
                  ) -> dict[str, jax.Array]:
-        """Boolean metrics named in `failure_rules`, from the run's metrics and the `criteria_fields` (traced)."""
+        """Boolean metrics named in `failure_rules`, from the run's metrics and the `thresholds` (traced)."""
         return {}
+
+    def threshold_values(self, config: SweepConfig) -> dict[str, float]:
+        """The config's value of each of the robot's thresholds (its default where the config has none)."""
+        given = config.thresholds
+        return {k: float(given.get(k, t.default)) for k, t in self.thresholds.items()}
 
 
 # --------------------------------------------------------------------------------------------- host helpers

@@ -9,7 +9,8 @@ import jax
 import jax.numpy as jnp
 import mujoco
 
-from ..metrics import Status
+from ..core.config import Threshold
+from ..core.metrics import Status
 from .base import Failure, Layout, ModelError, Robot, Tracked, find, knee_chain
 
 LEGS = ("FL", "FR", "HL", "HR")  # front left, front right, hind left, hind right
@@ -55,7 +56,14 @@ class Quadruped(Robot):
         Failure("knee_at_limit", Status.KNEE_AT_LIMIT,
                 "a knee within knee_limit_margin_deg of its range limit over the final window"),
     )
-    criteria_fields = ("base_contact_clearance_m", "max_final_tilt_deg", "knee_limit_margin_deg")
+    thresholds = {
+        "base_contact_clearance_m": Threshold(0.0, -1.0, 1.0, "-1 .. 1 m", "the base box's lowest corner at or below "
+                                              "this height = base contact"),
+        "knee_limit_margin_deg": Threshold(2.0, 0.0, 90.0, "0 .. 90 degrees", "a knee this close to its range limit "
+                                           "over the final window = folded"),
+        "max_final_tilt_deg": Threshold(10.0, 0.0, 180.0, "0 .. 180 degrees", "|pitch|, |roll| over the final window "
+                                        "at most this"),
+    }
     working_set_bytes = 32 * 1024
     cpu_chunk = 1024
     gpu_chunk = 131_072

@@ -27,7 +27,7 @@ compression across the masses anyway.
 
 To the engine a scaled leg IS the leg with another MJCF: its config names robot "leg" and `model` = the generated file
 (written once per mass and source, by content, to `directory`), so sweeps, boundary searches, the linearisation
-(`mjxsweep.link`) and resume run it unchanged, and a file's stored config reproduces it.
+(`mjxsweep.analysis.link`) and resume run it unchanged, and a file's stored config reproduces it.
 """
 
 from __future__ import annotations
@@ -43,7 +43,7 @@ from typing import Any
 import mujoco
 import numpy as np
 
-from ..config import ConfigError, make_config
+from ..core.config import ConfigError, make_config
 from .base import ModelError, model_path
 from .leg import Leg
 

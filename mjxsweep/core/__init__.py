@@ -1,0 +1,1 @@
+"""Configs, validation, axes to whole steps, the controller law and the on-device metrics: arrays in, arrays out, no MuJoCo."""

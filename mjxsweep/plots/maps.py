@@ -1,0 +1,159 @@
+"""Figures drawn from a results file (never from live simulation state): stability maps and hip trajectories."""
+
+from __future__ import annotations
+
+import warnings
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from matplotlib.colors import ListedColormap
+from matplotlib.figure import Figure
+
+from ..analysis.link import agreement, analytic_stable
+from ..core.config import ConfigError
+from ..robots import ModelError
+from ..storage.results import read_results
+
+FAILED_GREY = "#c8c8c8"
+
+
+def _edges(values: np.ndarray) -> np.ndarray:
+    """Cell edges around (possibly uneven) axis values, for pcolormesh."""
+    v = np.asarray(values, float)
+    if v.size == 1:
+        return np.array([v[0] - 0.5, v[0] + 0.5])
+    mid = 0.5 * (v[1:] + v[:-1])
+    return np.concatenate([[2 * v[0] - mid[0]], mid, [2 * v[-1] - mid[-1]]])
+
+
+def draw_map(ax, delay_ms: np.ndarray, lam: np.ndarray, settling: np.ndarray, viable: np.ndarray, *,
+             vmax: float, boundary: np.ndarray | None = None, dots: bool | None = None):
+    """One λ × delay map: failed cells grey, viable cells coloured by settling time (s). Arrays are (lam, delay)."""
+    ax.pcolormesh(_edges(delay_ms), _edges(lam), np.where(viable, np.nan, 1.0), cmap=ListedColormap([FAILED_GREY]),
+                  vmin=0, vmax=1, shading="flat")
+    mesh = ax.pcolormesh(_edges(delay_ms), _edges(lam), np.where(viable, settling, np.nan), cmap="viridis",
+                         vmin=0.0, vmax=vmax, shading="flat")
+    dense = lam.size * delay_ms.size > 2000
+    if dense and lam.size > 1 and delay_ms.size > 1:  # dense maps: a boundary contour reads better than cells
+        ax.contour(delay_ms, lam, viable.astype(float), levels=[0.5], colors="k", linewidths=0.8)
+    if boundary is not None and lam.size > 1 and delay_ms.size > 1:
+        ax.contour(delay_ms, lam, boundary.astype(float), levels=[0.5], colors="crimson", linewidths=1.2,
+                   linestyles="--")
+    return mesh
+
+
+def _grid(data: dict[str, Any]):
+    """The four core axes and the maps; a swept drop height or K_total is shown at its first value."""
+    ax = data["axes"]
+    m = data["metrics"]
+    first = lambda a: a[(0,) * (a.ndim - 4)]
+    return (ax["lam"], ax["delay_s"] * 1e3, ax["freq_hz"], ax["duty"], first(m["settling_time_s"]),
+            first(m["viable"]).astype(bool))
+
+
+def plot_map_at(data: dict[str, Any], path: Path, freq_index: int = -1, duty_index: int = -1,
+                boundary: np.ndarray | None = None, fig: Figure | None = None) -> Path:
+    """The paper's 1 kHz figure: λ × delay at one frequency and duty (default: the highest of each)."""
+    lam, delay, freq, duty, settle, viable = _grid(data)
+    fi = freq_index % freq.size
+    di = duty_index % duty.size
+    fig = fig if fig is not None else Figure(figsize=(6.4, 4.8), layout="constrained")
+    ax = fig.subplots()
+    vmax = float(data["config"]["max_settling_s"])
+    mesh = draw_map(ax, delay, lam, settle[:, :, fi, di], viable[:, :, fi, di], vmax=vmax,
+                    boundary=None if boundary is None else boundary[:, :, fi, di])
+    fig.colorbar(mesh, ax=ax, label="settling time (s), viable landings")
+    ax.set_xlabel("sensorimotor delay (ms)")
+    ax.set_ylabel(r"passive compliance ratio $\lambda$")
+    n_ok = int(viable[:, :, fi, di].sum())
+    ax.set_title(f"{freq[fi]:g} Hz, duty {duty[di]:.0%}: {n_ok}/{viable[:, :, fi, di].size} viable (grey: failed)")
+    fig.savefig(path, dpi=130)
+    return path
+
+
+def spread(n: int, most: int) -> np.ndarray:
+    """Up to `most` indices spread evenly over range(n), ends included."""
+    return np.unique(np.round(np.linspace(0, n - 1, min(n, most))).astype(int))
+
+
+def plot_panels(data: dict[str, Any], path: Path, boundary: np.ndarray | None = None,
+                max_cols: int = 5, max_rows: int = 4, fig: Figure | None = None) -> Path:
+    """Duty cycle (rows) × control frequency (columns) panels of λ × delay maps (dense grids: an even subset)."""
+    lam, delay, freq, duty, settle, viable = _grid(data)
+    vmax = float(data["config"]["max_settling_s"])
+    cols, rows = spread(freq.size, max_cols), spread(duty.size, max_rows)
+    fig = fig if fig is not None else Figure(figsize=(2.6 * cols.size + 1.2, 2.3 * rows.size + 0.6), layout="constrained")
+    axes = fig.subplots(rows.size, cols.size, sharex=True, sharey=True, squeeze=False)
+    mesh = None
+    for i, r in enumerate(rows):
+        for j, c in enumerate(cols):
+            ax = axes[i, j]
+            mesh = draw_map(ax, delay, lam, settle[:, :, c, r], viable[:, :, c, r], vmax=vmax,
+                            boundary=None if boundary is None else boundary[:, :, c, r])
+            ax.set_title(f"{freq[c]:.4g} Hz, DC {duty[r]:.0%}: {viable[:, :, c, r].mean():.0%}", fontsize=9)
+            if i == rows.size - 1:
+                ax.set_xlabel("delay (ms)")
+            if j == 0:
+                ax.set_ylabel(r"$\lambda$")
+    fig.colorbar(mesh, ax=axes, label="settling time (s); grey: failed", shrink=0.8)
+    fig.savefig(path, dpi=110)
+    return path
+
+
+def plot_trajectories(data: dict[str, Any], path: Path, max_lines: int = 8, fig: Figure | None = None) -> Path:
+    """Hip height over time for kept configurations (viable coloured, failed grey) and the λ = 1 reference."""
+    tr = data.get("trajectories")
+    fig = fig if fig is not None else Figure(figsize=(7.0, 4.2), layout="constrained")
+    ax = fig.subplots()
+    if tr is not None:
+        dt = tr["dt_s"]
+        flat = tr["flat_index"]
+        viable = data["metrics"]["viable"].reshape(-1)[flat].astype(bool)
+        order = np.r_[np.flatnonzero(viable)[: max_lines // 2], np.flatnonzero(~viable)[: max_lines // 2]]
+        t = dt * np.arange(1, tr["hip_height_m"].shape[1] + 1)
+        for j in order:
+            label = (f"λ={tr['lam'][j]:.2f}, {tr['delay_s'][j] * 1e3:.0f} ms, {tr['freq_hz'][j]:g} Hz, "
+                     f"DC {tr['duty'][j]:.0%}")
+            style = dict(lw=1.2) if viable[j] else dict(color="0.6", lw=1.0, ls="-")
+            ax.plot(t, tr["hip_height_m"][j], label=label + ("" if viable[j] else " (failed)"), **style)
+    ref = data.get("reference")
+    if ref is not None:
+        h = ref["heights"]
+        t = data["config"]["timestep_s"] * 10 * np.arange(1, h.size + 1)
+        ax.plot(t, h, "k--", lw=1.5, label="reference λ = 1")
+    ax.axhline(float(data["config"]["min_final_height_m"]), color="crimson", lw=0.8, ls=":", label="min final height")
+    ax.set_xlabel("time since release (s)")
+    ax.set_ylabel("hip height (m)")
+    ax.legend(fontsize=7, loc="upper right")
+    fig.savefig(path, dpi=130)
+    return path
+
+
+def analytic_overlay(data: dict[str, Any]) -> tuple[np.ndarray | None, list[dict]]:
+    """The linearised leg's sampled-data stability verdict on the file's grid, and the verdict agreement reports
+    ('stable': asymptotic stability; 'response': the linear leg scored by the simulation's own rules)."""
+    if data["config"].get("robot", "leg") != "leg" or len(data["axes"]) != 4:
+        return None, []  # the linearised model is the single leg's, on the four core axes
+    try:
+        stable = analytic_stable(data)
+        return stable, [agreement(data, "stable"), agreement(data, "response")]
+    except (ConfigError, ModelError) as err:  # a custom model without the leg's joints: no analytic link
+        warnings.warn(f"analytic overlay skipped: {err}", stacklevel=2)
+        return None, []
+
+
+def plot_file(path: str | Path, out_dir: str | Path | None = None, overlay: bool = True) -> list[Path]:
+    """Redraw every figure of a results file into `out_dir` (default: next to the file).
+
+    With `overlay`, the analytic stability boundary (dashed red: stable to its left/above) is drawn on the maps.
+    """
+    path = Path(path)
+    data = read_results(path)
+    out_dir = Path(out_dir) if out_dir else path.parent
+    out_dir.mkdir(parents=True, exist_ok=True)
+    stem = path.stem
+    boundary = analytic_overlay(data)[0] if overlay else None
+    return [plot_map_at(data, out_dir / f"{stem}_map.png", boundary=boundary),
+            plot_panels(data, out_dir / f"{stem}_panels.png", boundary=boundary),
+            plot_trajectories(data, out_dir / f"{stem}_trajectories.png")]

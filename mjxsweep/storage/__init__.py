@@ -1,0 +1,13 @@
+"""Results on disk: the HDF5 format with provenance, labelled datasets, and the crash-safe chunk and batch stores.
+
+The public helpers for writers and readers are exported here; studies use only these.
+"""
+
+from .chunkstore import BatchStore, batch_job_to_file, partial_dir
+from .labelled import write_labelled, write_scale
+from .results import (StorageError, check_writable, config_digest, describe_file, merge_shards, metric_specs, now,
+                      read_results, versions, write_atomic, write_gridded)
+
+__all__ = ["BatchStore", "StorageError", "batch_job_to_file", "check_writable", "config_digest", "describe_file",
+           "merge_shards", "metric_specs", "now", "partial_dir", "read_results", "versions", "write_atomic",
+           "write_gridded", "write_labelled", "write_scale"]

@@ -1,0 +1,325 @@
+"""HDF5 results: the finished file and shard files, each written to a temporary sibling and renamed into place
+(the partial results of a running sweep are chunkstore.py's).
+
+Finished file layout, the same for every robot (opens with `xarray.open_dataset(path, engine="h5netcdf")`):
+  axis datasets `lam`, `delay_s`, `freq_hz`, `duty` (and `drop_height_m`, `k_total` when swept; HDF5 dimension
+  scales); one dataset per metric of the grid's shape, with `units` and `description` attributes;
+  group `reference` (the λ = 1 pre-pass, when the band is relative: one dataset per metric of shape (n_refs,),
+  with `verdict_reference_m`, the final height the verdicts were scored against, `drop_height_m`, `k_total`, the
+  decimated heights `hip_height_m` (n_refs, T), and the first reference's metrics as attributes) and group
+  `trajectories` (decimated heights of selected configurations);
+  root attributes: robot, config (JSON), versions, device, timings, start/end time, git commit.
+"""
+
+from __future__ import annotations
+
+import datetime
+import hashlib
+import io
+import json
+import os
+import platform
+import subprocess
+from importlib import metadata
+from pathlib import Path
+from typing import Any
+
+import h5py
+import jax
+import numpy as np
+
+from ..core.config import MjxsweepError, SweepConfig
+from ..core.grid import AXIS_UNITS, STORED, axis_values
+from ..core.metrics import METRICS, STATUS_TABLE
+from ..robots import Robot, get_robot, make_config
+from .labelled import write_labelled, write_scale
+
+FORMAT = "mjxsweep.leg_sweep/1"
+REQUIRED = ("viable", "status", "settling_time_s", "final_height_m")  # what every reader of a results file needs  # the name dates from the leg; every robot's sweep file has this layout
+
+
+class StorageError(MjxsweepError, RuntimeError):
+    """An output file is foreign, half-written, or belongs to another config."""
+
+
+def config_digest(config: SweepConfig) -> str:
+    """Hash of everything that determines the results (the chunk size does not change them)."""
+    d = config.to_dict(execution=False)
+    return hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()[:16]
+
+
+def versions() -> dict[str, str]:
+    out = {}
+    for pkg in ("mjxsweep", "mujoco", "mujoco-mjx", "jax", "jaxlib", "numpy", "h5py"):
+        try:
+            out[pkg] = metadata.version(pkg)
+        except metadata.PackageNotFoundError:
+            out[pkg] = "not installed"
+    out["python"] = platform.python_version()
+    out["jax_enable_x64"] = str(bool(jax.config.jax_enable_x64))  # MJX's physics in float64 (a resume must agree)
+    return out
+
+
+def git_commit() -> str:
+    """The source tree's commit, when mjxsweep runs from a git checkout; '' otherwise."""
+    try:
+        here = Path(__file__).resolve().parent
+        res = subprocess.run(["git", "-C", str(here), "rev-parse", "HEAD"], capture_output=True, text=True, timeout=5)
+        dirty = subprocess.run(["git", "-C", str(here), "status", "--porcelain", "--untracked-files=no"],
+                               capture_output=True, text=True, timeout=5)
+        return res.stdout.strip() + ("+dirty" if dirty.stdout.strip() else "") if res.returncode == 0 else ""
+    except (OSError, subprocess.SubprocessError):
+        return ""
+
+
+def now() -> str:
+    return datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")
+
+
+def check_writable(path: Path, force: bool) -> None:
+    """Fail early (before any compile) when `path` cannot be written or would clobber a file we did not make."""
+    path = Path(path)
+    parent = path.parent if str(path.parent) else Path(".")
+    existing = parent
+    while not existing.exists() and existing != existing.parent:  # the folders are made when the file is written
+        existing = existing.parent
+    if not existing.is_dir():
+        raise StorageError(f"out: {existing} is not a directory")
+    if not os.access(existing, os.W_OK):
+        raise StorageError(f"out: directory {existing} is not writable")
+    if path.is_dir():
+        raise StorageError(f"out: {path} is a directory; give a file name such as {path / 'sweep.h5'}")
+    if path.exists() and not force:
+        kind = describe_file(path)
+        raise StorageError(f"out: {path} already exists ({kind}); pass --force to overwrite it")
+
+
+def describe_file(path: Path) -> str:
+    """'a finished mjxsweep file', 'an mjxsweep shard file', 'a foreign HDF5 file' or 'not an HDF5 file'."""
+    try:
+        with h5py.File(path, "r") as fh:
+            fmt = fh.attrs.get("format")
+    except OSError:
+        return "not an HDF5 file"
+    return {FORMAT: "a finished mjxsweep file", FORMAT + "+shard": "an mjxsweep shard file"}.get(
+        fmt, "a foreign HDF5 file")
+
+
+def write_shard_file(path: Path, config: SweepConfig, shard: tuple[int, int], done: np.ndarray,
+                     metrics: dict[str, np.ndarray], reference: dict[str, Any] | None,
+                     trajectories: dict[int, np.ndarray], traj_dt_s: float, attrs: dict[str, Any]) -> Path:
+    """Shard i of N of a grid, for `merge_shards`: flat metric datasets, the `done` mask of the configurations it
+    holds, its kept trajectories and the reference; written atomically."""
+    def fill(fh):
+        provenance = {"format": FORMAT + "+shard", "config_digest": config_digest(config),
+                      "config": config.to_dict(), "shard": "%d/%d" % shard, "versions": versions(),
+                      "git_commit": git_commit(), "end_time": now(), "traj_dt_s": traj_dt_s, **attrs}
+        for k, v in provenance.items():
+            fh.attrs[k] = json.dumps(v) if isinstance(v, (dict, list)) else v
+        fh.create_dataset("done", data=done)
+        g = fh.create_group("metrics")
+        for k, v in metrics.items():
+            g.create_dataset(k, data=v)
+        t = fh.create_group("trajectories")
+        for idx, h in trajectories.items():
+            t.create_dataset(str(idx), data=np.asarray(h, np.float32))
+        if reference is not None:
+            _write_reference(fh, reference)
+
+    return write_atomic(Path(path), fill)
+
+
+def merge_shards(paths: list[str | Path], out: str | Path, force: bool = False) -> Path:
+    """Join shard files of one grid (same config, all N shards, disjoint) into one finished results file."""
+    out = Path(out)
+    check_writable(out, force=force)
+    if not paths:
+        raise StorageError("merge: no shard files given")
+    config = None
+    metrics: dict[str, np.ndarray] = {}
+    covered = None
+    traj: dict[int, np.ndarray] = {}
+    reference = None
+    seen: dict[int, str] = {}
+    times: list[dict] = []
+    for path in map(Path, paths):
+        if not path.is_file():
+            raise StorageError(f"merge: {path} does not exist")
+        kind = describe_file(path)
+        if kind != "an mjxsweep shard file":
+            raise StorageError(f"merge: {path} is {kind}, not an mjxsweep shard file")
+        with h5py.File(path, "r") as fh:
+            cfg = config_from_json(fh.attrs["config"])
+            i, n = map(int, str(fh.attrs["shard"]).split("/"))
+            if config is None:
+                config, count = cfg, n
+                covered = np.zeros(cfg.n_configs, bool)
+            elif config_digest(cfg) != config_digest(config):
+                raise StorageError(f"merge: {path} belongs to another grid or config than {paths[0]}")
+            elif n != count:
+                raise StorageError(f"merge: {path} is shard {i}/{n}, but {paths[0]} is one of {count}")
+            if i in seen:
+                raise StorageError(f"merge: shard {i}/{n} given twice ({seen[i]} and {path})")
+            seen[i] = str(path)
+            done = fh["done"][...]
+            if (done & covered).any():
+                raise StorageError(f"merge: {path} overlaps another shard")
+            for k, ds in fh["metrics"].items():
+                arr = metrics.setdefault(k, np.zeros(cfg.n_configs, ds.dtype))
+                arr[done] = ds[...][done]
+            covered |= done
+            traj.update({int(k): v[...] for k, v in fh["trajectories"].items()})
+            if reference is None:
+                reference = _read_reference(fh)
+            traj_dt = float(fh.attrs["traj_dt_s"])
+            times.append({"shard": f"{i}/{n}", "device": fh.attrs.get("device", ""),
+                          "timings": json.loads(fh.attrs.get("timings", "{}"))})
+    missing = sorted(set(range(count)) - set(seen))
+    if missing or not covered.all():
+        raise StorageError(f"merge: shards {missing} of {count} are missing")
+    return write_results(out, config, metrics, reference, traj, traj_dt, {"merged_from": times, "device": "merged"})
+
+
+def write_gridded(path: Path, fmt: str, axes: dict[str, np.ndarray], axis_units: dict[str, str],
+                  metrics: dict[str, np.ndarray], specs: dict[str, tuple[str, str]], status_codes: dict[int, str],
+                  config: dict[str, Any], attrs: dict[str, Any], extra=None) -> Path:
+    """The one HDF5 layout of mjxsweep, written atomically (see `write_atomic`).
+
+    `axes` (in dimension order) become dimension scales with `units`; each metric in `specs` (name -> (units,
+    description)) becomes a dataset of the axes' shape attached to them; `extra(fh)` may add groups; provenance
+    (config JSON, versions, git commit, end time) and `attrs` go on the root.
+    """
+    shape = tuple(len(v) for v in axes.values())
+    return write_atomic(Path(path), lambda fh: _write_gridded(fh, fmt, axes, axis_units, metrics, specs, status_codes,
+                                                             config, attrs, extra, shape))
+
+
+def write_atomic(path: Path, fill) -> Path:
+    """An HDF5 file built by `fill(fh)` in memory, then written to a `.tmp` sibling, flushed and renamed into place.
+
+    HDF5 itself never touches the disk (a full disk inside HDF5's writer crashed the process), so a full disk or any
+    other write error is one StorageError and leaves no `.tmp` behind."""
+    buf = io.BytesIO()
+    with h5py.File(buf, "w") as fh:
+        fill(fh)
+    tmp = path.with_name(path.name + ".tmp")
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with open(tmp, "wb") as out:
+            out.write(buf.getbuffer())
+            out.flush()
+            os.fsync(out.fileno())
+        os.replace(tmp, path)
+    except OSError as err:
+        tmp.unlink(missing_ok=True)
+        hint = "; free some space and rerun with --resume (the computed chunks are kept)" if err.errno == 28 else ""
+        raise StorageError(f"out: cannot write {path}: {err.strerror}{hint}") from None
+    return path
+
+
+def _write_gridded(fh, fmt, axes, axis_units, metrics, specs, status_codes, config, attrs, extra, shape) -> None:
+    fh.attrs["format"] = fmt
+    scales = [write_scale(fh, name, values, axis_units[name]) for name, values in axes.items()]
+    for name, (units, desc) in specs.items():
+        if name in metrics:
+            write_labelled(fh, name, np.asarray(metrics[name]).reshape(shape), scales, units, desc, compress=True,
+                           attrs={"codes": json.dumps(status_codes)} if name == "status" else None)
+    if extra is not None:
+        extra(fh)
+    fh.attrs["config"] = json.dumps(config)
+    fh.attrs["versions"] = json.dumps(versions())
+    fh.attrs["git_commit"] = git_commit()
+    fh.attrs["end_time"] = now()
+    for k, v in attrs.items():
+        fh.attrs[k] = json.dumps(v) if isinstance(v, (dict, list)) else v
+
+
+def write_results(path: Path, config: SweepConfig, metrics: dict[str, np.ndarray], reference: dict[str, Any] | None,
+                  trajectories: dict[int, np.ndarray], traj_dt_s: float, attrs: dict[str, Any],
+                  robot: Robot | None = None) -> Path:
+    """Write a finished leg-sweep file (layout: module docstring) atomically."""
+    axes = axis_values(config)
+    dims = tuple(axes)
+
+    def groups(fh) -> None:
+        if reference is not None:
+            _write_reference(fh, reference)
+        if trajectories:
+            idx = np.array(sorted(trajectories), dtype=np.int64)
+            g = fh.create_group("trajectories")
+            g.attrs["dt_s"] = traj_dt_s
+            g.create_dataset("flat_index", data=idx)
+            for name, sub in zip(dims, np.unravel_index(idx, config.grid_shape)):
+                g.create_dataset(name, data=axes[name][sub])
+            g.create_dataset("hip_height_m", data=np.stack([trajectories[i] for i in idx]).astype(np.float32))
+
+    specs = metric_specs(robot or get_robot(config.robot))
+    return write_gridded(path, FORMAT, axes, AXIS_UNITS, metrics, specs, STATUS_TABLE,
+                         config.to_dict(), {"config_digest": config_digest(config), "robot": config.robot, **attrs},
+                         extra=groups)
+
+
+def metric_specs(robot: Robot) -> dict[str, tuple[str, str]]:
+    """name -> (units, description) of every metric of a robot: METRICS, with the robot's extras before status."""
+    extra = {t.metric: (t.units, t.description) for t in robot.tracked} | {
+        r.metric: ("1", r.description) for r in robot.failure_rules}
+    return {k: v for k, v in METRICS.items() if k not in ("status", "viable")} | extra | {
+        k: METRICS[k] for k in ("status", "viable")}
+
+
+def config_from_json(text: str) -> SweepConfig:
+    """The SweepConfig stored in a file's `config` attribute."""
+    return make_config(json.loads(text))
+
+
+def _write_reference(fh, reference: dict[str, Any]) -> None:
+    g = fh.create_group("reference")
+    for k, v in reference["metrics"].items():
+        v = np.atleast_1d(np.asarray(v))
+        g.create_dataset(k, data=v)
+        g.attrs[k] = v[0]
+    heights = np.asarray(reference["heights"], np.float32)
+    g.create_dataset("hip_height_m", data=heights.reshape(-1, heights.shape[-1]))
+
+
+def _read_reference(fh) -> dict[str, Any] | None:
+    if "reference" not in fh:
+        return None
+    g = fh["reference"]
+    heights = g["hip_height_m"][...]
+    metrics = {k: g[k][...] for k in g if k != "hip_height_m"}
+    if not metrics:  # a file from before the pre-pass: one reference, its metrics as attributes
+        metrics = {k: np.atleast_1d(v) for k, v in g.attrs.items()}
+    return {"metrics": metrics, "heights": heights.reshape(-1, heights.shape[-1])}
+
+
+def read_results(path: str | Path) -> dict[str, Any]:
+    """Load a finished file into plain NumPy: axes, metrics (4-D), reference, trajectories, attributes."""
+    path = Path(path)
+    if not path.is_file():
+        raise StorageError(f"file: {path} does not exist")
+    kind = describe_file(path)
+    if kind != "a finished mjxsweep file":
+        hint = "; join shards with `mjxsweep merge`" if "shard" in kind else ""
+        raise StorageError(f"file: {path} is {kind}, not a finished mjxsweep sweep{hint}")
+    with h5py.File(path, "r") as fh:
+        attrs = {k: (v.decode() if isinstance(v, bytes) else v) for k, v in fh.attrs.items()}
+        try:
+            dims = [STORED.get(a, a) for a in config_from_json(attrs["config"]).dims]
+        except (KeyError, ValueError):
+            raise StorageError(f"file: {path} has no readable config attribute; it is damaged") from None
+        missing = [n for n in [*dims, *REQUIRED] if n not in fh]
+        if missing:
+            raise StorageError(f"file: {path} lacks the dataset {missing[0]!r}; it is damaged or was edited")
+        out: dict[str, Any] = {"axes": {n: fh[n][...] for n in dims},
+                               "metrics": {n: ds[...] for n, ds in fh.items()
+                                           if isinstance(ds, h5py.Dataset) and n not in dims},
+                               "attrs": attrs, "config": json.loads(attrs["config"])}
+        ref = _read_reference(fh)
+        if ref is not None:  # the first reference, as plots and reports use it
+            out["reference"] = {"metrics": {k: v[0].item() for k, v in ref["metrics"].items()},
+                                "heights": ref["heights"][0], "all": ref}
+        if "trajectories" in fh:
+            g = fh["trajectories"]
+            out["trajectories"] = {k: g[k][...] for k in g} | {"dt_s": float(g.attrs["dt_s"])}
+    return out
