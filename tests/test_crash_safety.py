@@ -61,28 +61,35 @@ def same_results(a: Path, b: Path) -> None:
 @pytest.fixture(scope="module")
 def reference_file(tmp_path_factory):
     out = tmp_path_factory.mktemp("ref") / "full.h5"
-    t0 = time.perf_counter()
     cli(*GRID, "--out", str(out))
-    REF_WALL_S.append(time.perf_counter() - t0)  # the kill instants scale with this machine's speed
     return out
-
-
-REF_WALL_S: list[float] = []
 
 
 SLOW = pytest.mark.slow  # the same fault again, at more instants or by another signal (python -m pytest -m slow)
 
 
+def _wait_for(proc, ready, timeout_s: float = 300.0) -> None:
+    """Until `ready()` holds or the process ends: an observable state, not a sleep a loaded machine can outrun."""
+    deadline = time.monotonic() + timeout_s
+    while not ready() and proc.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.005)
+
+
 @pytest.mark.parametrize("trials", [4, pytest.param(10, marks=SLOW), pytest.param(100, marks=SLOW)])
 def test_sigkill_at_random_instants_always_resumes_to_the_same_file(reference_file, tmp_path, trials):
+    """SIGKILL at instants spread over the run: each trial waits for one stage (the process started, the partial
+    folder made, k of the 5 chunks stored, the final file written), then a random extra 0-50 ms, then kills."""
     rng = random.Random(trials)
     outcomes = []
     for trial in range(trials):
         out = tmp_path / f"t{trial}.h5"
+        chunks = lambda: len(list(partial(out).glob("chunk-*.npz"))) if partial(out).is_dir() else -1
+        stage = trial % 4
+        k = rng.randint(1, 4)
+        ready = [lambda: True, lambda: partial(out).is_dir(), lambda: chunks() >= k, lambda: out.exists()][stage]
         proc = start(*GRID, "--out", str(out))
-        # one random instant in each of `trials` equal slices of the span from the imports to past the end of the
-        # run, so that even a few trials kill before, during and after the chunks
-        time.sleep((0.25 + 0.8 * (trial + rng.random()) / trials) * REF_WALL_S[0])
+        _wait_for(proc, ready)
+        time.sleep(0.05 * rng.random())
         proc.send_signal(signal.SIGKILL)
         proc.wait()
         outcomes.append("finished" if out.exists() and not partial(out).exists() else

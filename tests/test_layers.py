@@ -68,3 +68,19 @@ def test_studies_use_only_the_public_engine_and_storage():
     bad = [(a, b) for a, b in EDGES if _layer(a) in PUBLIC_ONLY and _layer(b) in PUBLIC_ONLY[_layer(a)]
            and b != f"mjxsweep.{_layer(b)}"]
     assert not bad, f"studies reaching past the public engine or storage: {bad}"
+
+
+def test_no_module_picks_a_matplotlib_backend_or_uses_pyplot():
+    """Plots draw on a matplotlib Figure; choosing a backend (or pyplot's global state) is the caller's business."""
+    bad = []
+    for name, path in _modules().items():
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.Import) and any(a.name == "matplotlib.pyplot" for a in node.names):
+                bad.append((name, "import matplotlib.pyplot"))
+            elif isinstance(node, ast.ImportFrom) and node.module == "matplotlib" and any(
+                    a.name == "pyplot" for a in node.names):
+                bad.append((name, "from matplotlib import pyplot"))
+            elif isinstance(node, ast.Call) and isinstance(node.func, ast.Attribute) and node.func.attr == "use" \
+                    and isinstance(node.func.value, ast.Name) and node.func.value.id == "matplotlib":
+                bad.append((name, "matplotlib.use"))
+    assert not bad, bad

@@ -203,6 +203,10 @@ OPTION_POINTS = [
 ]
 
 
+BOUNCY = 1  # OPTION_POINTS[1] (restitution 0.5, friction 0.6) is chaotic at its first bounce: MuJoCo C's own CG and
+# Newton solves part by 1.6 mm there, so it checks nothing about precision
+
+
 @pytest.fixture(scope="module")
 def option_config():
     from mjxsweep.robots import robot_config
@@ -253,6 +257,8 @@ def test_model_options_match_hand_set_mujoco_c(option_config, backend):
         # native: the same float64 MuJoCo C steps (heights stored in float32); MJX: float32 against float64
         short_tol, long_tol = (1e-6, 1e-6) if backend == "native" else (TOL_QUAD_SHORT_M, TOL_QUAD_LONG_M)
         assert err_short < short_tol, f"{backend} {opts}: max |Δh| over 0.3 s = {err_short * 1e3:.4f} mm"
+        if backend == "mjx" and i == BOUNCY:  # chaotic from its first bounce on (~0.46 s): float32 round-off, which
+            continue  # differs by CPU instruction set, grows to 3.8-5.4 mm there (SSE4_2, AVX, AVX2); see BOUNCY
         assert err < long_tol, f"{backend} {opts}: max |Δh| over 0.6 s = {err * 1e3:.4f} mm"
 
 
@@ -270,8 +276,6 @@ def test_model_options_change_the_landing(option_config):
 
 TOL_X64_M = 1e-6  # MJX float64 vs MuJoCo C float64 on the MJCF's own solver, 0.6 s (measured ≤ 0.00005 mm; float32
 # MJX: 0.009-0.023 mm at the same points)
-BOUNCY = 1  # OPTION_POINTS[1] (restitution 0.5, friction 0.6) is chaotic at its first bounce: MuJoCo C's own CG and
-# Newton solves part by 1.6 mm there, so it checks nothing about precision
 
 
 def test_mjx_in_float64_is_mujoco_c_on_the_same_solver(option_config):

@@ -15,6 +15,7 @@ from pathlib import Path
 import h5py
 import matplotlib
 import numpy as np
+from matplotlib.cm import ScalarMappable
 from matplotlib.colors import Normalize
 from matplotlib.figure import Figure
 
@@ -125,7 +126,7 @@ def _fig_poles(path: Path, params: an.PendulumParams, fig: Figure | None = None)
         ax.axhline(0.0, color="0.7", lw=0.5)
         ax.set_xlabel("Re s (1/s)")
         ax.set_ylabel("Im s (rad/s)")
-    sm = matplotlib.colormaps["ScalarMappable"](cmap=cmap, norm=Normalize(0, 1e3 * delays[-1]))
+    sm = ScalarMappable(cmap=cmap, norm=Normalize(0, 1e3 * delays[-1]))
     fig.colorbar(sm, ax=axes, label="delay (ms)")
     fig.savefig(path, dpi=120)
 

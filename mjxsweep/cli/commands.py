@@ -116,11 +116,12 @@ def _check_json(args: argparse.Namespace, force: bool = True) -> None:
 
 
 def _print_result(args: argparse.Namespace, report: str, data: Any) -> None:
-    """The report on stdout, or (bare --json) the JSON instead; --json PATH also writes the JSON there."""
-    text = json.dumps(data, indent=2, default=str)
+    """The report on stdout, or (bare --json) the JSON instead, on one line; --json PATH also writes the JSON there
+    (indented)."""
     if args.json == "-":
-        print(text)
+        print(json.dumps(data, default=str))
         return
+    text = json.dumps(data, indent=2, default=str)
     print(report)
     if args.json:
         path = Path(args.json)
@@ -386,7 +387,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
                                       "duty": args.duty}, offset_s=args.offset, align=args.align, plot_path=plot,
                       json_path=None if args.json == "-" else args.json, csv_path=args.csv,
                       backend=args.backend, device=args.device)
-    print(json.dumps(compare_json(res), indent=2) if args.json == "-" else format_compare(res))
+    print(json.dumps(compare_json(res)) if args.json == "-" else format_compare(res))
     return 0
 
 

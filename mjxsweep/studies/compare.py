@@ -27,6 +27,7 @@ from typing import Any
 import matplotlib
 import numpy as np
 from matplotlib import patheffects
+from matplotlib.cm import ScalarMappable
 from matplotlib.colors import TwoSlopeNorm
 from matplotlib.figure import Figure
 from matplotlib.patches import Patch, Rectangle
@@ -641,7 +642,7 @@ def plot_map(rows: list[dict[str, Any]], path: str | Path, threshold_pct: float 
         ax.set_aspect("equal")
         ax.set_title(f"{freq:g} Hz" + (f", DC {duty:.0%}" if len({p[1] for p in panels}) > 1 else ""))
     axes[0][0].set_ylabel("passive ratio λ")
-    bar = fig.colorbar(matplotlib.colormaps["ScalarMappable"](norm=norm, cmap=cmap), ax=axes[0].tolist(), shrink=0.9, pad=0.02,
+    bar = fig.colorbar(ScalarMappable(norm=norm, cmap=cmap), ax=axes[0].tolist(), shrink=0.9, pad=0.02,
                        extend="max", ticks=[0, threshold_pct / 2, threshold_pct, 2 * threshold_pct, vmax])
     bar.set_label(f"e_sim2real = RMSE / L (%); good below {threshold_pct:g} %")
     bar.ax.axhline(threshold_pct, color="k", lw=2.5)
