@@ -56,6 +56,10 @@ class OutputLock:
 
     def __init__(self, out: Path):
         self.path = lock_path(out)
+        try:  # a new output folder (e.g. outputs/ in an empty working directory) is made here, before the lock
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+        except OSError as err:
+            raise StorageError(f"out: cannot make the folder {self.path.parent}: {err.strerror}") from None
         while True:
             fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
             try:

@@ -196,8 +196,8 @@ def run_cases(case_file: CaseFile | str | os.PathLike | None = None,
 
     Writes `out_path` (atomically), `quadruped_case{N}.png` (base height, pitch, roll over the run) and, when
     `images`, `quadruped_case{N}_t{T}.png` rendered by MuJoCo C from the rollout's qpos at each snapshot time, next to
-    it. backend: 'mjx' (JAX's float type: float32 unless jax_enable_x64), 'native' (MuJoCo C, float64, CPU) or
-    'auto' (as for the sweep). Returns a dict: path, rows (one dict per case: inputs, verdict, metrics, paper
+    it. backend: 'auto' (the default, as for the sweep: MuJoCo C on a CPU, MJX on a GPU), 'mjx' (JAX's float type:
+    float32 unless jax_enable_x64) or 'native' (MuJoCo C, float64, CPU). Returns a dict: path, rows (one dict per case: inputs, verdict, metrics, paper
     verdict, agreement), metrics (arrays (n_cases,)), timings, device, simulator (backend and precision), figures,
     images, images_note (why images were skipped, or '').
     """
