@@ -119,3 +119,22 @@ def test_a_stored_batch_is_found_again_not_recomputed(cfg, native, tmp_path):
     other, reused_other = mjxsweep.engine.run_stored(store, "round-0", cfg.replace(duration_s=0.7), grid, reduce,
                                                      machine=native)
     assert not reused_other and len(calls) == 2  # another config is another key
+
+
+def test_a_resume_after_the_model_file_was_edited_is_refused(tmp_path, native):
+    """The partial remembers the MJCF's content, not its path: an edited model is another model."""
+    from mjxsweep.robots import model_path
+    from mjxsweep.storage import StorageError
+
+    xml = tmp_path / "leg.xml"
+    xml.write_text(model_path("leg.xml").read_text())
+    cfg = mjxsweep.make_config({**TINY, "model": str(xml), "chunk": 2})
+
+    class Stop(Exception):
+        pass
+
+    with pytest.raises(Stop):  # stopped after its first stored chunk, as a signal would
+        mjxsweep.run_to_file(cfg, tmp_path / "x.h5", machine=native, progress=False, stop_requested=Stop)
+    xml.write_text(xml.read_text().replace('damping="0.05"', 'damping="0.06"', 1))
+    with pytest.raises(StorageError, match=r"model \(the MJCF's content changed\)"):
+        mjxsweep.run_to_file(cfg, tmp_path / "x.h5", machine=native, progress=False, resume=True)

@@ -16,6 +16,8 @@ CASES = [  # (subcommand and flags, a fragment the one line must contain)
     (["sweep", "--max-configs", "0"], "max_configs"),
     (["sweep", "--model", "quadruped", "--drop-height-m", "0.1"], "feet must start above the floor"),
     (["sweep", "--k-total", "0"], "0 < k_total"),
+    (["sweep", "--freq-hz", "1e-7", "--dry-run"], "freq_hz: 1e-07 is out of range; allowed: 0.5 <= freq_hz"),
+    (["sweep", "--freq-hz", "0.0001", "--duration", "600", "--dry-run"], "freq_hz: 0.0001 is out of range"),
     (["sweep", "--shard", "3/2"], "shard"),
     (["sweep", "--shard", "x"], "i/N"),
     (["sweep", "--n-devices", "5"], "n_devices"),

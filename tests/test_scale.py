@@ -146,7 +146,7 @@ def test_backends_agree_at_the_extremes_of_the_validated_ranges():
     leg = get_robot("leg")
     m = leg.load()
     stiffest = leg.layout(m).max_stiffness(m, math.radians(20.46))
-    cfg = make_config({"lam": [0.0, 1.0], "delay_ms": [0.0, 70.0], "freq_hz": [1.0, 1000.0], "duty": [1.0],
+    cfg = make_config({"lam": [0.0, 1.0], "delay_ms": [0.0, 70.0], "freq_hz": [1 / 0.6, 1000.0], "duty": [1.0],
                        "k_total": [stiffest * 0.999, 1.6717], "drop_height_m": [0.34, 2.0], "duration_s": 0.6,
                        "final_window_s": 0.1, "torque_limit_nm": 1e4})
     mjx = run_sweep(cfg, backend="mjx", progress=False)

@@ -280,6 +280,9 @@ def validate(config: SweepConfig) -> SweepConfig:
         raise _range_error("final_window_s", config.final_window_s, f"0 < final_window_s < duration_s ({config.duration_s} s)")
     if config.settle_band <= 0:
         raise _range_error("settle_band", config.settle_band, "0 < settle_band <= 1")
+    if min(config.freq_hz) * config.duration_s < 1.0:  # also keeps every period's step count far inside int32
+        raise _range_error("freq_hz", min(config.freq_hz), f"{1.0 / config.duration_s:g} <= freq_hz <= {1.0 / dt:g} Hz "
+                           f"(a control period of at most duration_s = {config.duration_s:g} s)")
     if max(config.delay_ms) / 1e3 >= config.duration_s:
         raise _range_error("delay_ms", max(config.delay_ms), f"delays shorter than duration_s ({config.duration_s} s)")
     if not (isinstance(config.chunk, int) and 0 <= config.chunk <= 10**8):

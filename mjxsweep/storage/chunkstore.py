@@ -40,7 +40,7 @@ from .results import StorageError, check_writable, config_digest, now, versions,
 META = "meta.json"
 CHUNK = re.compile(r"^chunk-(\d+)-(\d+)\.([0-9a-f]{16})\.npz$")
 REFERENCE = re.compile(r"^reference\.([0-9a-f]{16})\.npz$")
-MATCHED = ("config_digest", "shard", "robot", "backend", "versions")  # what a resume must agree with
+MATCHED = ("config_digest", "shard", "robot", "model_sha256", "backend", "versions")  # what a resume must agree with
 
 
 def partial_dir(out: Path) -> Path:
@@ -143,7 +143,8 @@ class ChunkStore:
     def _open(self, resume: bool, force: bool, backend: str) -> None:
         meta = {"format": "mjxsweep.chunks/1", "config_digest": config_digest(self.config),
                 "config": self.config.to_dict(), "shard": "" if self.shard is None else "%d/%d" % self.shard,
-                "robot": self.robot.name, "backend": backend, "versions": versions(), "start_time": now()}
+                "robot": self.robot.name, "model_sha256": model_digest(self.config, self.robot), "backend": backend,
+                "versions": versions(), "start_time": now()}
         if self.dir.is_file():  # a partial HDF5 file of an mjxsweep before 2026-12-15
             if not force:
                 raise StorageError(f"out: {self.dir} is a partial file of an older mjxsweep; it cannot be resumed, "
@@ -162,7 +163,8 @@ class ChunkStore:
                     from None
             for key in MATCHED:
                 if theirs.get(key) != meta[key]:
-                    what = {"config_digest": "config (another grid or settings)", "versions": "package versions"}
+                    what = {"config_digest": "config (another grid or settings)", "versions": "package versions",
+                            "model_sha256": "model (the MJCF's content changed)"}
                     raise StorageError(f"resume: {self.dir} was made with another {what.get(key, key)} "
                                        f"({theirs.get(key)!r} != {meta[key]!r}); rerun with the same flags and "
                                        "versions, or pass --force to start over")
@@ -279,11 +281,16 @@ class ChunkStore:
 BATCH = re.compile(r"^([a-z]+(?:-\d+)*)\.([0-9a-f]{16})\.([0-9a-f]{16})\.npz$")  # label, key, sha
 
 
+def model_digest(config: SweepConfig, robot: Robot) -> str:
+    """sha256 of the MJCF a config simulates: its content, not its path (an edited model is another model)."""
+    return hashlib.sha256(robot.mjcf_path(config.model or None).read_bytes()).hexdigest()
+
+
 def batch_key(config: SweepConfig, grid: FlatGrid, backend: str) -> str:
     """What decides a batch's results: the config (its model file by content, not by path), every row of `grid`,
     the backend and the package versions."""
     d = config.to_dict(execution=False)
-    d["model"] = hashlib.sha256(get_robot(config.robot).mjcf_path(config.model or None).read_bytes()).hexdigest()
+    d["model"] = model_digest(config, get_robot(config.robot))
     h = hashlib.sha256(json.dumps({"config": d, "backend": backend, "versions": versions()}, sort_keys=True).encode())
     for f in dataclasses.fields(grid):
         if f.name != "options":
