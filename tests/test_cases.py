@@ -168,3 +168,36 @@ def test_rendering_without_a_gl_backend_is_skipped_not_fatal(monkeypatch):
     paths, note = cases.render_snapshots(m, m.qpos0[None, None, :], [["/nonexistent/x.png"]])
     assert paths == [] and note.startswith("images skipped: no offscreen GL backend works")
     assert "\n" not in note
+
+
+def test_two_quadruped_runs_on_one_output_the_second_is_refused(tmp_path):
+    """One writer per output: the second real process is refused while the first holds OUT.lock, and the first
+    finishes its file."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    text = default_cases_path().read_text().replace("duration_s = 10.0", "duration_s = 1.0").replace(
+        "snapshot_s = [0.0, 4.0, 10.0]", "snapshot_s = [0.0, 1.0]")
+    case_toml = tmp_path / "cases.toml"
+    case_toml.write_text(text)
+    out = tmp_path / "q.h5"
+    cmd = [sys.executable, "-m", "mjxsweep", "quadruped", "--cases", str(case_toml), "--out", str(out),
+           "--no-images", "--backend", "native"]
+    env = {**os.environ, "JAX_PLATFORMS": "cpu"}
+    first = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+    lock = tmp_path / "q.h5.lock"
+    deadline = time.monotonic() + 120
+    while not lock.exists() and first.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.01)
+    assert first.poll() is None, "the first run finished before the second could start"
+    os.kill(first.pid, signal.SIGSTOP)  # held, with its lock, while the second tries the same output
+    try:
+        second = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=300)
+    finally:
+        os.kill(first.pid, signal.SIGCONT)
+    assert first.wait(timeout=300) == 0, first.stderr.read()
+    assert second.returncode == 2 and "being written by another mjxsweep" in second.stderr, second.stderr
+    assert read_cases_file(out)["attrs"]["n_cases"] == 7

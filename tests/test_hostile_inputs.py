@@ -56,6 +56,8 @@ CASES = [  # (subcommand and flags, a fragment the one line must contain)
     (["compare", "{tmp}/nan.csv", "--align", "--offset", "0.01"], "not both"),
     (["compare", "{tmp}/missing.toml"], "does not exist"),
     (["compare", "{tmp}/nan.csv", "--json", "{tmp}"], "is a directory"),
+    (["compare", "{tmp}/nan.csv", "--csv", "{tmp}/nan.csv"], "is one of the measured inputs"),
+    (["compare", "{tmp}/nan.csv", "--json", "{tmp}/good.h5"], "already exists"),
     (["bench", "--chunk", "-1"], "chunk"),
     (["calibrate", "--target", "2"], "0 < target < 1"),
     (["calibrate", "--target", "0.6"], "no rest angle"),

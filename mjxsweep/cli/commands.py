@@ -386,7 +386,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
     res = run_compare(args.measured, {"lam": args.lam, "freq_hz": args.freq_hz, "delay_ms": args.delay_ms,
                                       "duty": args.duty}, offset_s=args.offset, align=args.align, plot_path=plot,
                       json_path=None if args.json == "-" else args.json, csv_path=args.csv,
-                      backend=args.backend, device=args.device)
+                      backend=args.backend, device=args.device, force=args.force)
     print(json.dumps(compare_json(res)) if args.json == "-" else format_compare(res))
     return 0
 
@@ -525,7 +525,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--model", choices=tuple(ROBOTS), default="leg", help="the robot")
     p.set_defaults(func=cmd_bench)
     p = add("compare", "sim-to-real: measured hip trajectories (a CSV, a folder of CSVs or a manifest) against ONE "
-            "simulation batch; e_sim2real = RMSE / leg length in %%", "machine", "json")
+            "simulation batch; e_sim2real = RMSE / leg length in %%", "machine", "json", "force")
     p.add_argument("measured", help="a measured CSV ('# key = value' header lines, columns time_s,hip_height_m), a "
                    "folder of them, or a manifest (.csv with a file column, or .toml with [[drop]] tables) listing "
                    "each drop's lam, freq_hz, delay_ms, duty (docs/compare.md)")

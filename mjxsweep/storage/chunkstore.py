@@ -20,7 +20,6 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import errno
-import fcntl
 import hashlib
 import io
 import json
@@ -35,7 +34,8 @@ import numpy as np
 from ..core.config import SweepConfig
 from ..core.grid import FlatGrid, shard_range
 from ..robots import Robot, get_robot
-from .results import StorageError, check_writable, config_digest, now, versions, write_results, write_shard_file
+from .lock import OutputLock, StorageError
+from .results import check_writable, config_digest, now, versions, write_results, write_shard_file
 
 META = "meta.json"
 CHUNK = re.compile(r"^chunk-(\d+)-(\d+)\.([0-9a-f]{16})\.npz$")
@@ -45,49 +45,6 @@ MATCHED = ("config_digest", "shard", "robot", "model_sha256", "backend", "versio
 
 def partial_dir(out: Path) -> Path:
     return Path(out).with_name(Path(out).name + ".partial")
-
-
-def lock_path(out: Path) -> Path:
-    return Path(out).with_name(Path(out).name + ".lock")
-
-
-class OutputLock:
-    """An exclusive advisory lock on OUT.lock (its content: the holder's pid), kept until `release`."""
-
-    def __init__(self, out: Path):
-        self.path = lock_path(out)
-        try:  # a new output folder (e.g. outputs/ in an empty working directory) is made here, before the lock
-            self.path.parent.mkdir(parents=True, exist_ok=True)
-        except OSError as err:
-            raise StorageError(f"out: cannot make the folder {self.path.parent}: {err.strerror}") from None
-        while True:
-            fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
-            try:
-                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-            except BlockingIOError:
-                holder = os.pread(fd, 32, 0).decode(errors="replace").strip() or "?"
-                os.close(fd)
-                raise StorageError(f"out: {out} is being written by another mjxsweep (pid {holder}); wait for it to "
-                                   "finish or stop it") from None
-            try:  # the file we locked must still be the one at the path (a finishing holder unlinks it)
-                same = os.fstat(fd).st_ino == os.stat(self.path).st_ino
-            except FileNotFoundError:
-                same = False
-            if same:
-                break
-            os.close(fd)
-        os.ftruncate(fd, 0)
-        os.pwrite(fd, str(os.getpid()).encode(), 0)
-        self.fd = fd
-
-    def release(self) -> None:
-        """Unlink the lock file while holding it (a waiter that opened it meanwhile sees the inode change), close."""
-        if self.fd is None:
-            return
-        with contextlib.suppress(FileNotFoundError):
-            self.path.unlink()
-        os.close(self.fd)
-        self.fd = None
 
 
 def atomic_write(folder: Path, name: str, data: bytes) -> Path:
@@ -134,6 +91,7 @@ class ChunkStore:
         self.dir = partial_dir(self.out)
         self.lock = OutputLock(self.out)
         try:
+            check_writable(self.out, force=force or resume)  # again, now that no other writer can make it
             self._open(resume, force, backend)
         except BaseException:
             self.lock.release()
@@ -336,6 +294,7 @@ def batch_job(out: Path, *, resume: bool, force: bool, what: str) -> Iterator[Ba
     out.parent.mkdir(parents=True, exist_ok=True)
     lock = OutputLock(out)
     try:
+        check_writable(out, force=force or resume)  # again, under the lock
         folder = partial_dir(out)
         if folder.is_file() or (folder.exists() and not resume):
             if not force:

@@ -28,18 +28,15 @@ import h5py
 import jax
 import numpy as np
 
-from ..core.config import MjxsweepError, SweepConfig
+from ..core.config import SweepConfig
 from ..core.grid import AXIS_UNITS, STORED, axis_values
 from ..core.metrics import METRICS, STATUS_TABLE
 from ..robots import Robot, get_robot, make_config
 from .labelled import write_labelled, write_scale
+from .lock import OutputLock, StorageError
 
 FORMAT = "mjxsweep.leg_sweep/1"
 REQUIRED = ("viable", "status", "settling_time_s", "final_height_m")  # what every reader of a results file needs  # the name dates from the leg; every robot's sweep file has this layout
-
-
-class StorageError(MjxsweepError, RuntimeError):
-    """An output file is foreign, half-written, or belongs to another config."""
 
 
 def config_digest(config: SweepConfig) -> str:
@@ -135,6 +132,12 @@ def merge_shards(paths: list[str | Path], out: str | Path, force: bool = False) 
     check_writable(out, force=force)
     if not paths:
         raise StorageError("merge: no shard files given")
+    with OutputLock(out):
+        check_writable(out, force=force)  # again, under the lock
+        return _merge(paths, out)
+
+
+def _merge(paths: list[str | Path], out: Path) -> Path:
     config = None
     metrics: dict[str, np.ndarray] = {}
     covered = None

@@ -30,7 +30,7 @@ from ..core.metrics import STATUS_TABLE
 from ..robots import get_robot, robot_config
 from ..robots import model_path
 from ..engine import SaveAt, run, select
-from ..storage import check_writable, metric_specs, now, write_gridded, write_labelled, write_scale
+from ..storage import OutputLock, check_writable, metric_specs, now, write_gridded, write_labelled, write_scale
 
 CASES_TOML = "quadruped_cases.toml"
 FORMAT_CASES = "mjxsweep.quadruped_cases/1"
@@ -205,21 +205,23 @@ def run_cases(case_file: CaseFile | str | os.PathLike | None = None,
     out = Path(out_path)
     check_writable(out, force=force)  # the CLI passes --force; in a notebook a rerun overwrites
     select(device, backend)  # a bad device or backend fails before any work
-    started, t0 = now(), time.perf_counter()
-    res = simulate_cases(case_file, device=device, backend=backend)
-    metrics = res["metrics"]
-    numbers = np.array([c.case for c in case_file.cases], np.int64)
-    paper = np.array([_tri(c.paper_success) for c in case_file.cases], np.int8)
-    agrees = np.where(paper < 0, -1, (paper == metrics["viable"].astype(np.int8)).astype(np.int8)).astype(np.int8)
-    figures = [plot_case(out.parent / f"quadruped_case{n}.png", case_file, i, res) for i, n in enumerate(numbers)]
-    image_paths, note = [], ""
-    if images:
-        names = [[out.parent / f"quadruped_case{n}_t{t:g}.png" for t in case_file.snapshot_s] for n in numbers]
-        image_paths, note = render_snapshots(res["mj_model"], res["snapshot_qpos"], names,
-                                             titles=[[f"case {n}, t = {t:g} s" for t in case_file.snapshot_s]
-                                                     for n in numbers])
-    res["timings"]["wall_s"] = time.perf_counter() - t0
-    write_cases_file(out, case_file, res, paper, agrees, attrs={"start_time": started, "simulator": res["simulator"]})
+    with OutputLock(out):  # one writer: a second run on the same output is refused while this one runs
+        check_writable(out, force=force)  # again, under the lock
+        started, t0 = now(), time.perf_counter()
+        res = simulate_cases(case_file, device=device, backend=backend)
+        metrics = res["metrics"]
+        numbers = np.array([c.case for c in case_file.cases], np.int64)
+        paper = np.array([_tri(c.paper_success) for c in case_file.cases], np.int8)
+        agrees = np.where(paper < 0, -1, (paper == metrics["viable"].astype(np.int8)).astype(np.int8)).astype(np.int8)
+        figures = [plot_case(out.parent / f"quadruped_case{n}.png", case_file, i, res) for i, n in enumerate(numbers)]
+        image_paths, note = [], ""
+        if images:
+            names = [[out.parent / f"quadruped_case{n}_t{t:g}.png" for t in case_file.snapshot_s] for n in numbers]
+            image_paths, note = render_snapshots(res["mj_model"], res["snapshot_qpos"], names,
+                                                 titles=[[f"case {n}, t = {t:g} s" for t in case_file.snapshot_s]
+                                                         for n in numbers])
+        res["timings"]["wall_s"] = time.perf_counter() - t0
+        write_cases_file(out, case_file, res, paper, agrees, attrs={"start_time": started, "simulator": res["simulator"]})
     rows = []
     for i, c in enumerate(case_file.cases):
         row = dataclasses.asdict(c) | {k: v[i].item() for k, v in metrics.items()}

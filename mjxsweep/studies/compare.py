@@ -452,27 +452,33 @@ def summarize(rows: list[dict[str, Any]]) -> dict[str, Any]:
 # --------------------------------------------------------------------------------------------------- front ends
 
 
-def _check_out(path: str | Path | None, field: str) -> None:
+def _check_out(path: str | Path | None, field: str, force: bool, inputs: list[Path]) -> None:
     if path is None:
         return
     if Path(path).is_dir():
         raise ConfigError(f"{field}: {path} is a directory; give a file name")
+    if any(Path(path).resolve() == p.resolve() for p in inputs):
+        raise ConfigError(f"{field}: {path} is one of the measured inputs; give another file name")
     try:
-        check_writable(Path(path), force=True)
+        check_writable(Path(path), force=force)
     except StorageError as err:
         raise ConfigError(str(err).replace("out:", f"{field}:", 1)) from None
 
 
 def run_compare(source: str | Path, overrides: dict[str, Any] | None = None, *, offset_s: float | None = None,
                 align: bool = False, plot_path: str | Path | None = None, json_path: str | Path | None = None,
-                csv_path: str | Path | None = None, backend: str = "auto", device: str | None = None) -> dict[str, Any]:
+                csv_path: str | Path | None = None, backend: str = "auto", device: str | None = None,
+                force: bool = True) -> dict[str, Any]:
     """Compare a measured CSV, a folder of them or a manifest with ONE simulation batch; write the figure (the
     trajectories for one CSV, the map over the grid for several), JSON and CSV when asked. Everything is checked
-    before anything is simulated."""
+    before anything is simulated: an output that exists is overwritten only with `force` (the CLI's --force; in a
+    notebook a rerun overwrites), and never when it is one of the measured inputs."""
     if align and offset_s is not None:
         raise ConfigError("offset: give --offset S or --align (search the shift), not both")
+    src = Path(source)
+    inputs = [src, *(src.glob("*") if src.is_dir() else [])]
     for path, field in ((plot_path, "plot"), (json_path, "json"), (csv_path, "csv")):
-        _check_out(path, field)
+        _check_out(path, field, force, inputs)
     mode = source_mode(source)
     drops, config = load_drops(source, overrides)
     result = compare_drops(drops, config, offset_s=offset_s or 0.0, align=align, backend=backend, device=device)
