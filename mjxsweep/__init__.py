@@ -12,7 +12,7 @@ from importlib import metadata as _metadata
 _API = {
     # the config: flat keys as in TOML files, grouped by concern (grid, settings, verdict, execution)
     "ConfigError": "core.config", "MjxsweepError": "core.config", "SweepConfig": "core.config",
-    "parse_spec": "core.config", "make_config": "robots", "robot_config": "robots", "points": "core.grid",
+    "parse_spec": "core.config", "Threshold": "core.config", "make_config": "robots", "robot_config": "robots", "points": "core.grid",
     # the robots
     "ROBOTS": "robots", "Robot": "robots", "get_robot": "robots", "METRICS": "core.metrics", "Status": "core.metrics",
     # the engine: pick a machine, price a batch, run it, keep what a SaveAt names

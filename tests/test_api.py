@@ -138,3 +138,12 @@ def test_a_resume_after_the_model_file_was_edited_is_refused(tmp_path, native):
     xml.write_text(xml.read_text().replace('damping="0.05"', 'damping="0.06"', 1))
     with pytest.raises(StorageError, match=r"model \(the MJCF's content changed\)"):
         mjxsweep.run_to_file(cfg, tmp_path / "x.h5", machine=native, progress=False, resume=True)
+
+
+def test_the_robots_thresholds_are_keys_of_a_measured_drop_too():
+    from mjxsweep.studies import compare
+
+    assert {"max_final_tilt_deg", "knee_limit_margin_deg", "base_contact_clearance_m"} <= set(compare.COMMON_KEYS)
+    compare._check_key("max_final_tilt_deg", "")  # accepted, as before the robots owned them
+    with pytest.raises(ConfigError, match="unknown key"):
+        compare._check_key("max_final_tilt", "")

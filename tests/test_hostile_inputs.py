@@ -24,6 +24,7 @@ CASES = [  # (subcommand and flags, a fragment the one line must contain)
     (["sweep", "--out", "{tmp}", *TINY], "is a directory"),
     (["sweep", "--config", "{tmp}/missing.toml"], "does not exist"),
     (["sweep", "--out", "{tmp}/good.h5", *TINY], "already exists"),
+    (["sweep", "--out", "{tmp}/good.h5", "--resume", *TINY[2:], "--lam", "0,1"], "a finished file of another config"),
     (["identify", "--out", "{tmp}/i.h5", "--map", "active_kd_nms,active_kd_nms"], "two different unknowns"),
     (["identify", "--out", "{tmp}/i.h5", "--map", "active_kd_nms,colour"], "two different unknowns"),
     (["boundary", "--tol", "0", "--dry-run"], "tol: 0.0 is out of range"),

@@ -34,7 +34,7 @@ from ..core.metrics import STATUS_TABLE
 from ..plots.maps import analytic_overlay, plot_file
 from ..robots import ROBOTS, robot_config
 from .signals import Stopped, install_stop_handlers
-from ..storage.results import check_writable, merge_shards, read_results
+from ..storage.results import StorageError, check_writable, config_digest, merge_shards, read_results
 from ..engine import dry_run_report, run_to_file, viable_share
 
 AXIS_FLAGS = {"lam": "--lam", "delay_ms": "--delay-ms", "freq_hz": "--freq-hz", "duty": "--duty",
@@ -182,6 +182,10 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     config = _config_from_args(args)
     args.out = args.out or f"outputs/{config.robot}_sweep.h5"
     if args.resume and Path(args.out).is_file() and not partial_dir(Path(args.out)).exists():
+        theirs = None if args.shard else read_results(args.out)["attrs"].get("config_digest")  # foreign: an error
+        if not args.shard and theirs != config_digest(config):
+            raise StorageError(f"resume: {args.out} is a finished file of another config ({theirs} != "
+                               f"{config_digest(config)}); pass --force to replace it")
         print(f"resume: {args.out} is complete; nothing to do")
         return 0
     flat_grid(config)  # rounding warnings (delays, periods) now, before anything compiles
@@ -226,7 +230,7 @@ def cmd_boundary(args: argparse.Namespace) -> int:
 
 def cmd_sensitivity(args: argparse.Namespace) -> int:
     config = _config_from_args(args)
-    _check_json(args)
+    _check_json(args, force=args.force)
     _setup_jax(args.device)
     result = run_sensitivity(config, device=args.device, backend=args.backend,
                              progress=not (args.quiet or args.json == "-"))
@@ -256,7 +260,7 @@ def cmd_identify(args: argparse.Namespace) -> int:
     spec = load_spec(args.spec, duration_s=args.duration, models=models)  # validated before anything compiles
     map_axes = tuple(args.map.split(",")) if args.map else None
     check_map_axes(spec, map_axes)
-    _check_json(args)
+    _check_json(args, force=args.force)
     if args.json != "-":
         print(f"identify: {spec.n_combinations} combinations x {len(spec.cases.cases)} cases = "
               f"{spec.n_combinations * len(spec.cases.cases)} drops of {spec.duration_s:g} s", flush=True)
@@ -282,7 +286,7 @@ def cmd_scaling(args: argparse.Namespace) -> int:
                 if v not in (None, False)]
         if used:
             raise ConfigError(f"sweep: {', '.join(used)} {'applies' if len(used) == 1 else 'apply'} only with --sweep")
-        _check_json(args)
+        _check_json(args, force=args.force)
         _print_result(args, sc.format_delay_table(masses), sc.delay_table(masses))
         return 0
     axes = {k: parse_spec(k, getattr(args, k)) for k in ("freq_hz", "duty") if getattr(args, k)}
@@ -290,7 +294,7 @@ def cmd_scaling(args: argparse.Namespace) -> int:
     spec = sc.make_scaling(masses, **axes, **knobs, model_dir=args.model_dir)  # validated before anything compiles
     out = args.out or "outputs/scaling.h5"
     check_writable(Path(out), force=args.force or args.resume)
-    _check_json(args)
+    _check_json(args, force=args.force)
     _setup_jax(args.device)
     result = sc.run_scaling(spec, out, device=args.device, backend=args.backend,
                             progress=not (args.quiet or args.json == "-"), force=args.force, resume=args.resume)
@@ -458,7 +462,7 @@ def build_parser() -> argparse.ArgumentParser:
                    "(split - 1 simulations per bracket and round; 2: bisection); larger: fewer, larger batches")
     p.set_defaults(func=cmd_boundary)
     p = add("sensitivity", "rerun the leg's grid under each reading of what the paper leaves unstated (settling band "
-            "and origin, calibration, torque bound, one-way spring): changed cells, claims", "machine", "json", "quiet")
+            "and origin, calibration, torque bound, one-way spring): changed cells, claims", "machine", "json", "quiet", "force")
     _add_sweep_args(p)
     p.set_defaults(func=cmd_sensitivity)
     p = add("quadruped", "the paper's seven quadruped drop cases (verdicts vs the paper, figures, snapshots)",

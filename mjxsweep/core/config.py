@@ -337,9 +337,9 @@ def make_config(overrides: dict[str, Any] | None = None, base: SweepConfig | Non
     (SHARED_THRESHOLDS_BEFORE), which a robot that does not declare them ignores.
     """
     base = base or SweepConfig()
-    spec = dict(thresholds) if thresholds is not None else {
-        k: Threshold(v, -math.inf, math.inf, "any number") for k, v in base.thresholds.items()}
     robot = (overrides or {}).get("robot", base.robot)
+    spec = dict(thresholds) if thresholds is not None else {} if robot != base.robot else {
+        k: Threshold(v, -math.inf, math.inf, "a finite number") for k, v in base.thresholds.items()}
     kept = base.thresholds if robot == base.robot else {}
     limits = {k: float(kept.get(k, t.default)) for k, t in spec.items()}
     values = {}
@@ -354,7 +354,7 @@ def make_config(overrides: dict[str, Any] | None = None, base: SweepConfig | Non
             raise unknown_key_error(key, [*FIELDS, *spec])
     for key, v in limits.items():
         t = spec[key]
-        if not (math.isfinite(v) and t.lo <= v <= t.hi) and math.isfinite(t.lo):
+        if not (math.isfinite(v) and t.lo <= v <= t.hi):
             raise _range_error(key, v, t.allowed)
     config = base.replace(**values)
     verdict = dataclasses.replace(config.verdict, thresholds=tuple(sorted(limits.items())))

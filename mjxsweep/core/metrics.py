@@ -55,7 +55,7 @@ class Criteria(NamedTuple):
     band_m: jax.Array  # half-width of the settling band (m)
     max_settling_s: jax.Array
     min_final_height_m: jax.Array
-    thresholds: dict[str, jax.Array]  # the robot's own (Robot.criteria_fields)
+    thresholds: dict[str, jax.Array]  # the robot's own (Robot.thresholds)
 
 
 class Accumulators(NamedTuple):

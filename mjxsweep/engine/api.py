@@ -7,6 +7,7 @@ Everything below it (the plan, the backends, the program cache, the chunk store)
 from __future__ import annotations
 
 import dataclasses
+import json
 import os
 import time
 from pathlib import Path
@@ -21,7 +22,7 @@ from ..core.grid import AXIS_UNITS, FlatGrid, axis_values, points, shard_range
 from ..robots import Robot, get_robot
 from ..storage.chunkstore import BatchStore, ChunkStore, batch_key
 from ..storage.results import check_writable, config_digest, metric_specs, versions
-from .backends import MAX_TRAJ_PER_CHUNK, TRAJ_STRIDE, check_release
+from .backends import TRAJ_STRIDE, check_release
 from .machine import Machine, estimate, select
 from .plan import SweepPlan, make_plan
 from .rollout import RunOutput
@@ -51,8 +52,6 @@ class SaveAt:
             t = np.asarray(self.trajectories)
             if t.ndim != 1 or (t.size and not np.issubdtype(t.dtype, np.integer)):
                 raise ConfigError("trajectories: a 1-D list of flat configuration indices")
-            if t.size > MAX_TRAJ_PER_CHUNK:
-                raise ConfigError(f"trajectories: at most {MAX_TRAJ_PER_CHUNK} kept trajectories (got {t.size})")
         object.__setattr__(self, "record", tuple(self.record))
         object.__setattr__(self, "snapshot_steps", tuple(int(s) for s in self.snapshot_steps))
         if (self.record or self.snapshot_steps) and not self.outputs:
@@ -109,6 +108,7 @@ class SweepResult:
     point_values: dict[str, np.ndarray] = dataclasses.field(default_factory=dict)
     path: str | None = None  # the results file, for run_to_file
     plan: SweepPlan | None = None
+    metric_specs: dict[str, tuple[str, str]] = dataclasses.field(default_factory=dict)  # name -> (units, description)
 
     # the provenance's most used fields, by their old names
     device = property(lambda self: self.provenance.device)
@@ -127,7 +127,7 @@ class SweepResult:
             import xarray as xr
         except ImportError:
             raise ImportError("to_xarray needs xarray: pip install 'mjxsweep[xarray]'") from None
-        specs = metric_specs(get_robot(self.provenance.robot))
+        specs = self.metric_specs
         coords = {d: (d, np.asarray(v), {"units": self.units.get(d, "1")}) for d, v in self.coords.items()}
         for name, col in self.point_values.items():
             coords[name] = (self.dims[0], np.asarray(col), {"units": AXIS_UNITS.get(name, "s" if name == "on_s" else "1")})
@@ -135,7 +135,7 @@ class SweepResult:
                 for k in self.metrics}
         attrs = {k: v if isinstance(v, (str, int, float)) else repr(v)
                  for k, v in dataclasses.asdict(self.provenance).items()}
-        return xr.Dataset(data, coords=coords, attrs=attrs | {"config": repr(self.config.to_dict())})
+        return xr.Dataset(data, coords=coords, attrs=attrs | {"config": json.dumps(self.config.to_dict())})
 
 
 def validate(config: SweepConfig, robot: Robot | str | None = None, mj_model=None) -> None:
@@ -174,7 +174,7 @@ def _result(config, robot, machine, plan, metrics, timings, *, lo, hi, grid, ref
     return SweepResult(config=config, metrics=metrics, dims=dims, shape=tuple(shape), coords=coords, units=units,
                        band_m=band, reference=reference, reference_trajectory=ref_traj, trajectories=kept,
                        traj_dt_s=config.timestep_s * stride, provenance=prov, n_references=plan.n_refs,
-                       outputs=outputs, point_values=values, path=path, plan=plan)
+                       outputs=outputs, point_values=values, path=path, plan=plan, metric_specs=metric_specs(robot))
 
 
 def run(config: SweepConfig, *, robot: Robot | str | None = None, grid: FlatGrid | None = None,
@@ -231,6 +231,9 @@ def run_to_file(config: SweepConfig, out: str | os.PathLike, *, robot: Robot | s
     lo, hi = shard_range(config.n_configs, shard)
     machine = _machine(machine, device, backend, n_devices)
     devs = list(machine.devices)
+    if save.outputs or save.stride != TRAJ_STRIDE:
+        raise ConfigError("save: a results file keeps the metrics and SaveAt(trajectories=...) only; use run() for "
+                          "full outputs or another stride")
     traj_flat = save.rows(config, None)
     timings: dict[str, float] = {}
     sweep = make_plan(config, robot, devs, flat_range=(lo, hi), dedupe=dedupe)

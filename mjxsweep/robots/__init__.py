@@ -14,7 +14,7 @@ from collections.abc import Iterator, Mapping
 from importlib.metadata import entry_points
 from typing import Any
 
-from ..core.config import ConfigError, SweepConfig, make_config as _make_config
+from ..core.config import FIELDS, ConfigError, SweepConfig, make_config as _make_config
 from .base import Failure, Layout, ModelError, Robot, Tracked, model_path
 from .leg import Leg
 from .quadruped import Quadruped
@@ -35,9 +35,14 @@ def _registered() -> Mapping[str, Robot]:
         except Exception as err:  # a plug-in's own bug: report it, keep the others
             warnings.warn(f"robot plug-in {ep.name!r} ({ep.value}) cannot be loaded: {err!r}", stacklevel=2)
             continue
-        if not isinstance(robot, Robot) or getattr(robot, "name", None) != ep.name or ep.name in BUILT_IN:
+        if not isinstance(robot, Robot) or getattr(robot, "name", None) != ep.name or ep.name in found:
             warnings.warn(f"robot plug-in {ep.name!r} ({ep.value}) is skipped: it must be a Robot whose name is the "
-                          "entry's name, and not a built-in robot's", stacklevel=2)
+                          "entry's name, and no other robot's", stacklevel=2)
+            continue
+        clash = sorted(set(robot.thresholds) & (set(FIELDS) | set(dir(SweepConfig))))
+        if clash:
+            warnings.warn(f"robot plug-in {ep.name!r} ({ep.value}) is skipped: its thresholds {clash} are config "
+                          "keys already", stacklevel=2)
             continue
         found[ep.name] = robot
     return types.MappingProxyType(found)

@@ -119,6 +119,9 @@ class ChunkStore:
             except (OSError, ValueError):
                 raise StorageError(f"resume: {self.dir / META} is missing or damaged; pass --force to start over") \
                     from None
+            if "model_sha256" not in theirs:
+                raise StorageError(f"resume: {self.dir} was made by an older mjxsweep (its meta.json lacks the model's "
+                                   "content digest); pass --force to start over")
             for key in MATCHED:
                 if theirs.get(key) != meta[key]:
                     what = {"config_digest": "config (another grid or settings)", "versions": "package versions",

@@ -194,11 +194,13 @@ def run_cases(case_file: CaseFile | str | os.PathLike | None = None,
               device: str | None = None, force: bool = True, backend: str | None = "auto") -> dict[str, Any]:
     """Simulate a case file's cases as one batch; write HDF5, figures and snapshots.
 
-    Writes `out_path` (atomically), `quadruped_case{N}.png` (base height, pitch, roll over the run) and, when
-    `images`, `quadruped_case{N}_t{T}.png` rendered by MuJoCo C from the rollout's qpos at each snapshot time, next to
-    it. backend: 'auto' (the default, as for the sweep: MuJoCo C on a CPU, MJX on a GPU), 'mjx' (JAX's float type:
-    float32 unless jax_enable_x64) or 'native' (MuJoCo C, float64, CPU). Returns a dict: path, rows (one dict per case: inputs, verdict, metrics, paper
-    verdict, agreement), metrics (arrays (n_cases,)), timings, device, simulator (backend and precision), figures,
+    Writes `out_path` (atomically), `NAME_case{N}.png` (base height, pitch, roll over the run) and, when
+    `images`, `NAME_case{N}_t{T}.png` rendered by MuJoCo C from the rollout's qpos at each snapshot time, next to
+    it; NAME is the output's name without `.h5` and a trailing `_cases` (so `quadruped_cases.h5` gives
+    `quadruped_case1.png`). backend: 'auto' (the default, as for the sweep: MuJoCo C on a CPU, MJX on a GPU),
+    'mjx' (JAX's float type: float32 unless jax_enable_x64) or 'native' (MuJoCo C, float64, CPU). Returns a dict:
+    path, rows (one dict per case: inputs, verdict, metrics, paper verdict, agreement), metrics (arrays
+    (n_cases,)), timings, device, simulator (backend and precision), figures,
     images, images_note (why images were skipped, or '').
     """
     case_file = case_file if isinstance(case_file, CaseFile) else load_cases(case_file)
@@ -213,10 +215,11 @@ def run_cases(case_file: CaseFile | str | os.PathLike | None = None,
         numbers = np.array([c.case for c in case_file.cases], np.int64)
         paper = np.array([_tri(c.paper_success) for c in case_file.cases], np.int8)
         agrees = np.where(paper < 0, -1, (paper == metrics["viable"].astype(np.int8)).astype(np.int8)).astype(np.int8)
-        figures = [plot_case(out.parent / f"quadruped_case{n}.png", case_file, i, res) for i, n in enumerate(numbers)]
+        name = out.stem.removesuffix("_cases")  # figures named after the output: quadruped_cases.h5 -> quadruped_case1
+        figures = [plot_case(out.parent / f"{name}_case{n}.png", case_file, i, res) for i, n in enumerate(numbers)]
         image_paths, note = [], ""
         if images:
-            names = [[out.parent / f"quadruped_case{n}_t{t:g}.png" for t in case_file.snapshot_s] for n in numbers]
+            names = [[out.parent / f"{name}_case{n}_t{t:g}.png" for t in case_file.snapshot_s] for n in numbers]
             image_paths, note = render_snapshots(res["mj_model"], res["snapshot_qpos"], names,
                                                  titles=[[f"case {n}, t = {t:g} s" for t in case_file.snapshot_s]
                                                          for n in numbers])

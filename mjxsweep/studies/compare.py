@@ -32,18 +32,21 @@ from matplotlib.colors import TwoSlopeNorm
 from matplotlib.figure import Figure
 from matplotlib.patches import Patch, Rectangle
 
-from ..core.config import AXES, EXTRA_AXES, FIELDS, MODEL_AXES, ConfigError, SweepConfig, read_toml, unknown_key_error
+from ..core.config import (AXES, EXTRA_AXES, FIELDS, MODEL_AXES, SHARED_THRESHOLDS_BEFORE, ConfigError, SweepConfig,
+                           read_toml, unknown_key_error)
 from ..core.grid import points
 from ..core.metrics import STATUS_TABLE, Status
 from ..engine import SaveAt, run, simulate_points, validate
 from ..plots.maps import FAILED_GREY
-from ..robots import get_robot, make_config, robot_config
+from ..robots import ROBOTS, get_robot, make_config, robot_config
 from ..storage import StorageError, check_writable
 
 GOOD_PCT = 6.0  # the paper's threshold of a good sim-to-real agreement (e_sim2real in %)
 CONFIG_KEYS = AXES  # every drop needs these: lam, delay_ms, freq_hz, duty
 POINT_KEYS = (*AXES, "drop_height_m", "k_total", *MODEL_AXES)  # may differ from drop to drop (one batch row each)
-COMMON_KEYS = tuple(k for k in FIELDS if k not in AXES and k not in EXTRA_AXES)  # one value for the whole batch
+# one value for the whole batch: the config's scalar keys and every robot's own thresholds
+COMMON_KEYS = tuple(k for k in FIELDS if k not in AXES and k not in EXTRA_AXES) + tuple(sorted(
+    {*SHARED_THRESHOLDS_BEFORE, *(k for r in ROBOTS.values() for k in r.thresholds)}))
 VERDICT_KEY = "viable"  # the experimenter's verdict of a drop (else it is judged from the measured trajectory)
 SEARCH_S, SEARCH_STEP_S = 0.1, 1e-3  # --align: shifts within ±0.1 s in 1 ms steps
 VERDICT_SMOOTH_S = 0.02  # running mean over 20 ms of the measured heights before the verdict (sensor noise)
@@ -92,7 +95,7 @@ def _parse_value(key: str, value: Any, where: str, folder: Path | None = None) -
 
 
 def _check_key(key: str, where: str, extra: tuple[str, ...] = ()) -> None:
-    known = [*FIELDS, VERDICT_KEY, *extra]
+    known = [*FIELDS, *COMMON_KEYS, VERDICT_KEY, *extra]
     if key not in known:
         raise ConfigError(where + str(unknown_key_error(key, known)))
 
