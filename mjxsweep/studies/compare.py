@@ -436,7 +436,7 @@ def compare_drops(drops: list[Drop], config: SweepConfig, *, offset_s: float = 0
     return {"rows": rows, "summary": summarize(rows), "leg_length_m": leg, "threshold_pct": GOOD_PCT,
             "aligned": align, "heights": sim["heights"], "t_sim": t_sim, "timings": sim["timings"],
             "device": sim["device"], "backend": sim["backend"], "n_refs": sim["n_refs"],
-            "settings": {k: getattr(config, k) for k in COMMON_KEYS}}
+            "settings": {k: v for k, v in config.to_dict().items() if k in COMMON_KEYS}}
 
 
 def summarize(rows: list[dict[str, Any]]) -> dict[str, Any]:
