@@ -34,7 +34,8 @@ from ..core.metrics import STATUS_TABLE
 from ..plots.maps import analytic_overlay, plot_file
 from ..robots import ROBOTS, robot_config
 from .signals import Stopped, install_stop_handlers
-from ..storage.results import StorageError, check_writable, config_digest, merge_shards, read_results
+from ..storage.results import (StorageError, check_writable, config_digest, merge_shards, read_results,
+                               write_bytes_atomic)
 from ..engine import dry_run_report, run_to_file, viable_share
 
 AXIS_FLAGS = {"lam": "--lam", "delay_ms": "--delay-ms", "freq_hz": "--freq-hz", "duty": "--duty",
@@ -110,9 +111,7 @@ def _shared_flags() -> dict[str, argparse.ArgumentParser]:
 def _check_json(args: argparse.Namespace, force: bool = True) -> None:
     """A --json PATH that cannot be written fails now, before anything compiles."""
     if args.json not in (None, "-"):
-        if Path(args.json).is_dir():
-            raise ConfigError(f"json: {args.json} is a directory; give a file name")
-        check_writable(Path(args.json), force=force)
+        check_writable(Path(args.json), force=force, field="json")
 
 
 def _print_result(args: argparse.Namespace, report: str, data: Any) -> None:
@@ -124,11 +123,7 @@ def _print_result(args: argparse.Namespace, report: str, data: Any) -> None:
     text = json.dumps(data, indent=2, default=str)
     print(report)
     if args.json:
-        path = Path(args.json)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_name(path.name + ".tmp")
-        tmp.write_text(text + "\n")
-        os.replace(tmp, path)
+        path = write_bytes_atomic(Path(args.json), (text + "\n").encode(), field="json")
         print(f"json        {path}")
 
 

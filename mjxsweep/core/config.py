@@ -118,15 +118,12 @@ class SweepConfig:
     execution: Execution = dataclasses.field(default_factory=Execution)
 
     def __getattr__(self, name: str) -> Any:
-        group = GROUP_OF.get(name)
+        group = GROUP_OF.get(name)  # called only when normal lookup fails: the groups themselves never get here
         if group is not None:
             return getattr(object.__getattribute__(self, group), name)
-        if not name.startswith("_") and name in ("grid", "settings", "verdict", "execution"):
-            raise AttributeError(name)
-        if not name.startswith("_"):
-            thresholds = dict(object.__getattribute__(self, "verdict").thresholds)
-            if name in thresholds:
-                return thresholds[name]
+        limits = {} if name.startswith("_") else dict(object.__getattribute__(self, "verdict").thresholds)
+        if name in limits:
+            return limits[name]
         raise AttributeError(f"'SweepConfig' has no field {name!r}")
 
     @property
@@ -337,10 +334,9 @@ def make_config(overrides: dict[str, Any] | None = None, base: SweepConfig | Non
     (SHARED_THRESHOLDS_BEFORE), which a robot that does not declare them ignores.
     """
     base = base or SweepConfig()
-    robot = (overrides or {}).get("robot", base.robot)
-    spec = dict(thresholds) if thresholds is not None else {} if robot != base.robot else {
-        k: Threshold(v, -math.inf, math.inf, "a finite number") for k, v in base.thresholds.items()}
-    kept = base.thresholds if robot == base.robot else {}
+    kept = base.thresholds if (overrides or {}).get("robot", base.robot) == base.robot else {}
+    spec = dict(thresholds) if thresholds is not None else {
+        k: Threshold(v, -math.inf, math.inf, "a finite number") for k, v in kept.items()}
     limits = {k: float(kept.get(k, t.default)) for k, t in spec.items()}
     values = {}
     for key, value in (overrides or {}).items():

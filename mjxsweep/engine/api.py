@@ -130,7 +130,7 @@ class SweepResult:
         specs = self.metric_specs
         coords = {d: (d, np.asarray(v), {"units": self.units.get(d, "1")}) for d, v in self.coords.items()}
         for name, col in self.point_values.items():
-            coords[name] = (self.dims[0], np.asarray(col), {"units": AXIS_UNITS.get(name, "s" if name == "on_s" else "1")})
+            coords[name] = (self.dims[0], np.asarray(col), {"units": POINT_UNITS.get(name, "1")})
         data = {k: (self.dims, self[k], dict(zip(("units", "description"), specs.get(k, ("1", k)))))
                 for k in self.metrics}
         attrs = {k: v if isinstance(v, (str, int, float)) else repr(v)
@@ -147,6 +147,17 @@ def validate(config: SweepConfig, robot: Robot | str | None = None, mj_model=Non
 
 def _machine(machine: Machine | None, device, backend, n_devices) -> Machine:
     return machine if machine is not None else select(device, backend, n_devices)
+
+
+def _first_reference(metrics: dict[str, np.ndarray] | None, heights: np.ndarray | None
+                     ) -> tuple[dict[str, float], np.ndarray]:
+    """The first λ = 1 reference's metrics (scalars) and decimated heights; ({}, empty) without a pre-pass."""
+    if metrics is None:
+        return {}, np.zeros(0)
+    return {k: np.asarray(v)[0].item() for k, v in metrics.items()}, np.asarray(heights)[0]
+
+
+POINT_UNITS = AXIS_UNITS | {"on_s": "s"}  # the columns of _point_values
 
 
 def _point_values(config: SweepConfig, grid: FlatGrid) -> dict[str, np.ndarray]:
@@ -192,15 +203,15 @@ def run(config: SweepConfig, *, robot: Robot | str | None = None, grid: FlatGrid
     n = plan.grid.size
     timings: dict[str, float] = {}
     flat: dict[str, np.ndarray] = {}
-    reference, ref_traj, kept, outputs, ref_final = {}, np.zeros(0), {}, [], None
+    (reference, ref_traj), kept, outputs, ref_final = _first_reference(None, None), {}, [], None
     with tqdm(total=n, unit="cfg", disable=not progress, desc=f"sweep [{robot.name}]") as bar:
         for chunk in iter_chunks(config, plan, robot=robot, devices=list(machine.devices),
                                  traj_flat=save.rows(config, grid), timings=timings, backend=machine.backend,
                                  keep_outputs=save.outputs, record=save.record, snapshot_steps=save.snapshot_steps,
                                  stride=save.stride):
             if chunk.references is not None:
-                reference = {k: v[0].item() for k, v in chunk.references.items()}
-                ref_traj, ref_final = chunk.reference_heights[0], chunk.references[REFERENCE_KEY]
+                reference, ref_traj = _first_reference(chunk.references, chunk.reference_heights)
+                ref_final = chunk.references[REFERENCE_KEY]
             for k, v in chunk.metrics.items():
                 flat.setdefault(k, np.empty(n, v.dtype))[chunk.start:chunk.stop] = v
             kept.update(chunk.trajectories)
@@ -241,8 +252,7 @@ def run_to_file(config: SweepConfig, out: str | os.PathLike, *, robot: Robot | s
     store = ChunkStore(out, config, resume=resume, force=force, backend=machine.backend, robot=robot, shard=shard)
     try:
         done = store.done
-        ref = store.reference
-        ref_final = None if ref is None else ref["metrics"][REFERENCE_KEY]
+        ref = store.reference  # {"metrics", "heights"} of the λ = 1 pre-pass, when a resumed partial has it
         skip = set()
         if ref is not None or not sweep.n_refs:
             skip = {i for i in range(plan.n_chunks) if done[slice(*sweep.flat_range(i))].all()}
@@ -251,10 +261,11 @@ def run_to_file(config: SweepConfig, out: str | os.PathLike, *, robot: Robot | s
         with tqdm(total=hi - lo, initial=hi - lo - todo, unit="cfg", disable=not progress,
                   desc=f"sweep [{robot.name}, {machine.description}, {machine.backend}]", dynamic_ncols=True) as bar:
             for chunk in iter_chunks(config, sweep, robot=robot, devices=devs, traj_flat=traj_flat, skip=skip,
-                                     timings=timings, ref_final=ref_final, backend=machine.backend):
+                                     timings=timings, backend=machine.backend,
+                                     ref_final=None if ref is None else ref["metrics"][REFERENCE_KEY]):
                 if chunk.references is not None:
                     store.write_references(chunk.references, chunk.reference_heights)
-                    ref_final = chunk.references[REFERENCE_KEY]
+                    ref = {"metrics": chunk.references, "heights": chunk.reference_heights}
                 store.write_chunk(chunk.start, chunk.stop, chunk.metrics, chunk.trajectories)
                 bar.update(chunk.stop - chunk.start)
                 if (stop := stop_requested()) is not None:
@@ -266,18 +277,15 @@ def run_to_file(config: SweepConfig, out: str | os.PathLike, *, robot: Robot | s
                  "chunk_size": plan.chunk_size, "n_chunks": plan.n_chunks, "traj_stride_steps": TRAJ_STRIDE,
                  "damaged_chunks_recomputed": store.damaged}
         contents = store.read_all()  # read once: for the result and for the finished file
-        reference = store.reference
         path = store.finalize(attrs, traj_dt_s=config.timestep_s * TRAJ_STRIDE, contents=contents)
     finally:
         store.close()
     metrics, traj = contents
     metrics = {k: v[lo:hi] for k, v in metrics.items()}
-    ref_metrics = {} if reference is None else {k: np.atleast_1d(v)[0].item() for k, v in reference["metrics"].items()}
-    ref_traj = np.zeros(0) if reference is None else np.asarray(reference["heights"]).reshape(
-        -1, np.shape(reference["heights"])[-1])[0]
-    return _result(config, robot, machine, sweep, metrics, timings, lo=lo, hi=hi, grid=None, reference=ref_metrics,
+    reference, ref_traj = _first_reference(*((ref["metrics"], ref["heights"]) if ref else (None, None)))
+    return _result(config, robot, machine, sweep, metrics, timings, lo=lo, hi=hi, grid=None, reference=reference,
                    ref_traj=ref_traj, kept=traj, stride=TRAJ_STRIDE,
-                   ref_final=ref_final, path=str(path))
+                   ref_final=None if ref is None else ref["metrics"][REFERENCE_KEY], path=str(path))
 
 
 def run_stored(store: BatchStore | None, label: str, config: SweepConfig, grid: FlatGrid,

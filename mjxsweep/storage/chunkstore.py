@@ -1,7 +1,8 @@
 """The results of a running sweep, safe against a kill at any instant: `OUT.partial/`, one file per finished chunk.
 
 Layout of `OUT.partial/`:
-  meta.json                          what the sweep is (config digest and JSON, shard, robot, backend, versions)
+  meta.json                          what the sweep is (config digest and JSON, shard, robot, model digest, backend,
+                                     versions)
   reference.<sha>.npz                the λ = 1 pre-pass (when the band is relative)
   chunk-<start>-<stop>.<sha>.npz     metrics of flat configurations [start, stop) and their kept trajectories
 

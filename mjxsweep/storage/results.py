@@ -73,22 +73,23 @@ def now() -> str:
     return datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")
 
 
-def check_writable(path: Path, force: bool) -> None:
-    """Fail early (before any compile) when `path` cannot be written or would clobber a file we did not make."""
+def check_writable(path: Path, force: bool, field: str = "out") -> None:
+    """Fail early (before any compile) when `path` cannot be written or would clobber a file we did not make; the
+    StorageError names `field` (the flag or key that gave the path)."""
     path = Path(path)
     parent = path.parent if str(path.parent) else Path(".")
     existing = parent
     while not existing.exists() and existing != existing.parent:  # the folders are made when the file is written
         existing = existing.parent
     if not existing.is_dir():
-        raise StorageError(f"out: {existing} is not a directory")
+        raise StorageError(f"{field}: {existing} is not a directory")
     if not os.access(existing, os.W_OK):
-        raise StorageError(f"out: directory {existing} is not writable")
+        raise StorageError(f"{field}: directory {existing} is not writable")
     if path.is_dir():
-        raise StorageError(f"out: {path} is a directory; give a file name such as {path / 'sweep.h5'}")
+        raise StorageError(f"{field}: {path} is a directory; give a file name such as {path / 'sweep.h5'}")
     if path.exists() and not force:
         kind = describe_file(path)
-        raise StorageError(f"out: {path} already exists ({kind}); pass --force to overwrite it")
+        raise StorageError(f"{field}: {path} already exists ({kind}); pass --force to overwrite it")
 
 
 def describe_file(path: Path) -> str:
@@ -205,18 +206,26 @@ def write_atomic(path: Path, fill) -> Path:
     buf = io.BytesIO()
     with h5py.File(buf, "w") as fh:
         fill(fh)
+    return write_bytes_atomic(path, buf.getbuffer(),
+                              full_disk_hint="; free some space and rerun with --resume (the computed chunks are kept)")
+
+
+def write_bytes_atomic(path: Path, data, *, field: str = "out", full_disk_hint: str = "") -> Path:
+    """`data` written to a `.tmp` sibling (its folders made), flushed and renamed into place; any write error is one
+    StorageError naming `field` (plus `full_disk_hint` for a full disk) and leaves no `.tmp` behind."""
+    path = Path(path)
     tmp = path.with_name(path.name + ".tmp")
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         with open(tmp, "wb") as out:
-            out.write(buf.getbuffer())
+            out.write(data)
             out.flush()
             os.fsync(out.fileno())
         os.replace(tmp, path)
     except OSError as err:
         tmp.unlink(missing_ok=True)
-        hint = "; free some space and rerun with --resume (the computed chunks are kept)" if err.errno == 28 else ""
-        raise StorageError(f"out: cannot write {path}: {err.strerror}{hint}") from None
+        hint = full_disk_hint if err.errno == 28 else ""
+        raise StorageError(f"{field}: cannot write {path}: {err.strerror}{hint}") from None
     return path
 
 

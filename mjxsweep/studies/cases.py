@@ -27,9 +27,8 @@ from matplotlib.figure import Figure
 from ..core.config import MODEL_AXES, ConfigError, SweepConfig, read_toml, unknown_key_error
 from ..core.grid import points
 from ..core.metrics import STATUS_TABLE
-from ..robots import get_robot, robot_config
-from ..robots import model_path
-from ..engine import SaveAt, run, select
+from ..robots import get_robot, model_path, robot_config
+from ..engine import Machine, SaveAt, run, select
 from ..storage import OutputLock, check_writable, metric_specs, now, write_gridded, write_labelled, write_scale
 
 CASES_TOML = "quadruped_cases.toml"
@@ -168,13 +167,14 @@ def load_cases(path: str | Path | None = None) -> CaseFile:
     return parse_cases(data, str(path))
 
 
-def simulate_cases(case_file: CaseFile, *, device: str | None = None, backend: str | None = "auto") -> dict[str, Any]:
+def simulate_cases(case_file: CaseFile, *, device: str | None = None, backend: str | None = "auto",
+                   machine: Machine | None = None) -> dict[str, Any]:
     """All cases as ONE batch through the sweep engine (no dedupe). Host arrays with a leading case axis."""
     cfg, c = case_file.config, case_file.cases
     col = lambda name: np.array([getattr(x, name) for x in c], float)
     grid = points(cfg, **{n: col(n) for n in CASE_VALUES})
     snaps = tuple(int(round(t / cfg.timestep_s)) for t in case_file.snapshot_s)
-    res = run(cfg, device=device, backend=backend, progress=False, dedupe=False, grid=grid,
+    res = run(cfg, machine=machine, device=device, backend=backend, progress=False, dedupe=False, grid=grid,
               save=SaveAt(outputs=True, record=RECORD, snapshot_steps=snaps))
     res.timings["config_steps_per_s"] = grid.size * cfg.n_steps / res.timings["run_s"]
     robot = get_robot(cfg.robot)
@@ -206,11 +206,11 @@ def run_cases(case_file: CaseFile | str | os.PathLike | None = None,
     case_file = case_file if isinstance(case_file, CaseFile) else load_cases(case_file)
     out = Path(out_path)
     check_writable(out, force=force)  # the CLI passes --force; in a notebook a rerun overwrites
-    select(device, backend)  # a bad device or backend fails before any work
+    machine = select(device, backend)  # a bad device or backend fails before any work
     with OutputLock(out):  # one writer: a second run on the same output is refused while this one runs
         check_writable(out, force=force)  # again, under the lock
         started, t0 = now(), time.perf_counter()
-        res = simulate_cases(case_file, device=device, backend=backend)
+        res = simulate_cases(case_file, machine=machine)
         metrics = res["metrics"]
         numbers = np.array([c.case for c in case_file.cases], np.int64)
         paper = np.array([_tri(c.paper_success) for c in case_file.cases], np.int8)

@@ -458,14 +458,12 @@ def summarize(rows: list[dict[str, Any]]) -> dict[str, Any]:
 def _check_out(path: str | Path | None, field: str, force: bool, inputs: list[Path]) -> None:
     if path is None:
         return
-    if Path(path).is_dir():
-        raise ConfigError(f"{field}: {path} is a directory; give a file name")
     if any(Path(path).resolve() == p.resolve() for p in inputs):
         raise ConfigError(f"{field}: {path} is one of the measured inputs; give another file name")
     try:
-        check_writable(Path(path), force=force)
-    except StorageError as err:
-        raise ConfigError(str(err).replace("out:", f"{field}:", 1)) from None
+        check_writable(Path(path), force=force, field=field)
+    except StorageError as err:  # checked with the inputs, before anything is simulated
+        raise ConfigError(str(err)) from None
 
 
 def run_compare(source: str | Path, overrides: dict[str, Any] | None = None, *, offset_s: float | None = None,
