@@ -98,10 +98,10 @@ class PendulumParams:
     mgl: float
 
     def __post_init__(self):
-        _check("inertia", self.inertia, "inertia > 0 kg·m², finite", lambda v: v > 0)
-        _check("damping", self.damping, "damping >= 0 Nms/rad, finite", lambda v: v >= 0)
-        _check("k_total", self.k_total, "k_total >= 0 Nm/rad, finite", lambda v: v >= 0)
-        _check("mgl", self.mgl, "any finite gravity stiffness (Nm/rad)", lambda v: True)
+        _check("inertia", self.inertia, "1e-9 <= inertia <= 1e3 kg·m²", lambda v: 1e-9 <= v <= 1e3)
+        _check("damping", self.damping, "0 <= damping <= 1e4 Nms/rad", lambda v: 0 <= v <= 1e4)
+        _check("k_total", self.k_total, "0 <= k_total <= 1e5 Nm/rad", lambda v: 0 <= v <= 1e5)
+        _check("mgl", self.mgl, "|mgl| <= 1e5 Nm/rad (a gravity stiffness)", lambda v: abs(v) <= 1e5)
 
     @classmethod
     def paper(cls, length_m: float = PAPER_LENGTH_M) -> "PendulumParams":
@@ -111,7 +111,7 @@ class PendulumParams:
         so I = m l² = 0.0128 kg·m² and mgl = m g l = 0.785 Nm/rad (hanging: gravity adds stiffness, as in the
         paper's `+ m g l sin(θ − θ_d)`).
         """
-        length_m = _check("length_m", length_m, "length_m > 0 m", lambda v: v > 0)
+        length_m = _check("length_m", length_m, "0 < length_m <= 10 m", lambda v: 0 < v <= 10)
         return cls(inertia=PAPER_MASS_KG * length_m**2, damping=PAPER_DAMPING, k_total=PAPER_K_TOTAL,
                    mgl=PAPER_MASS_KG * G * length_m)
 

@@ -19,7 +19,7 @@ from matplotlib.cm import ScalarMappable
 from matplotlib.colors import Normalize
 from matplotlib.figure import Figure
 
-from ..storage import write_labelled, write_scale
+from ..storage import make_dir, write_figure, write_labelled, write_scale
 from . import pendulum as an
 
 PAPER_LAM = tuple(round(0.05 * i, 10) for i in range(21))
@@ -41,12 +41,13 @@ def scalar_report(params: an.PendulumParams, lam: float, delay_s: float, freq_hz
     Padé model at delay_s); spectral_radius (sampled loop, < 1 stable) and growth_rate_per_s = f·ln ρ (1/s);
     stable_continuous, stable_pade, stable_sampled (bools). Note json.dumps writes math.inf as `Infinity` (pass allow_nan=False to forbid it).
     """
+    rho = float(an.stability_map(params, [lam], [delay_s], [freq_hz], [duty], dt=dt,  # first: its checks of the
+                                 min_on_s=min_on_s)["spectral_radius"].item())  # axes, dt and memory
     k_passive, k_active = params.gains(lam)
     plant = (params.inertia, params.damping, k_passive, k_active, params.mgl)
     crit = an.critical_delay(*plant)
     crit_pade = an.pade_critical_delay(*plant, order=order)
     pole = an.poles(*plant, delay_s, order=order)[0]
-    rho = an.spectral_radius(*plant, delay_s, freq_hz, duty, dt=dt, min_on_s=min_on_s)
     return {
         "lam": float(lam), "delay_s": float(delay_s), "freq_hz": float(freq_hz), "duty": float(duty),
         "k_passive": float(k_passive), "k_active": float(k_active),
@@ -128,7 +129,7 @@ def _fig_poles(path: Path, params: an.PendulumParams, fig: Figure | None = None)
         ax.set_ylabel("Im s (rad/s)")
     sm = ScalarMappable(cmap=cmap, norm=Normalize(0, 1e3 * delays[-1]))
     fig.colorbar(sm, ax=axes, label="delay (ms)")
-    fig.savefig(path, dpi=120)
+    write_figure(fig, path, dpi=120)
 
 
 def _fig_step(path: Path, params: an.PendulumParams, delays=(0.0, 0.02, 0.04, 0.06, 0.12, 0.18), fig: Figure | None = None) -> None:
@@ -149,7 +150,7 @@ def _fig_step(path: Path, params: an.PendulumParams, delays=(0.0, 0.02, 0.04, 0.
     axes[0].set_ylabel("θ / θ_d step")
     axes[0].legend(title="delay", fontsize=8)
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    write_figure(fig, path, dpi=120)
 
 
 def _fig_critical(path: Path, params: an.PendulumParams, grid_delay_max_s: float, fig: Figure | None = None) -> None:
@@ -181,7 +182,7 @@ def _fig_critical(path: Path, params: an.PendulumParams, grid_delay_max_s: float
     ax.legend(fontsize=8)
     ax.grid(alpha=0.3)
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    write_figure(fig, path, dpi=120)
 
 
 def _edges(x: np.ndarray) -> np.ndarray:
@@ -225,7 +226,7 @@ def _fig_sampled(path: Path, result: dict, fig: Figure | None = None) -> None:
     fig.colorbar(mesh, ax=axes, label="growth rate f·ln ρ (1/s); < 0 stable, dots: unstable cells")
     fig.suptitle("sampled-data loop with the simulation's timing; black line: continuous-time critical delay",
                  fontsize=9)
-    fig.savefig(path, dpi=110)
+    write_figure(fig, path, dpi=110)
 
 
 def run_analysis(out_dir, params: an.PendulumParams | None = None, lam=None, delay_s=None, freq_hz=None,
@@ -245,7 +246,7 @@ def run_analysis(out_dir, params: an.PendulumParams | None = None, lam=None, del
                               PAPER_DELAY_S if delay_s is None else delay_s,
                               PAPER_FREQ_HZ if freq_hz is None else freq_hz,
                               PAPER_DUTY if duty is None else duty, dt=dt, min_on_s=min_on_s)
-    out.mkdir(parents=True, exist_ok=True)  # after the inputs are checked: a refused run leaves nothing
+    make_dir(out, "out_dir")  # after the inputs are checked: a refused run leaves nothing
     paths = {
         "h5": out / "analysis.h5",
         "poles_png": out / "analysis_poles.png",

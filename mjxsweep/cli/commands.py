@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import signal
 import sys
@@ -17,9 +18,10 @@ import numpy as np
 
 from ..analysis import pendulum as an
 from ..analysis.report import run_analysis, scalar_report
-from ..engine.bench import format_table, run_bench
+from ..engine.bench import check_bench, format_table, run_bench
 from ..studies import scaling as sc
-from ..studies.sensitivity import format_table as format_sensitivity, json_summary as sensitivity_json, run_sensitivity
+from ..studies.sensitivity import alternatives, check_sensitivity, format_table as format_sensitivity, \
+    json_summary as sensitivity_json, run_sensitivity
 from ..studies.boundary import DEFAULT_SPLIT, dry_run as boundary_dry_run, format_summary as boundary_summary, \
     is_boundary_file, make_search, run_boundary
 from ..studies.boundary_plots import plot_boundary_file
@@ -34,9 +36,10 @@ from ..core.metrics import STATUS_TABLE
 from ..plots.maps import analytic_overlay, plot_file
 from ..robots import ROBOTS, robot_config
 from .signals import Stopped, install_stop_handlers
+from ..storage.lock import OutputLock
 from ..storage.results import (StorageError, check_writable, config_digest, merge_shards, read_results,
                                write_bytes_atomic)
-from ..engine import dry_run_report, run_to_file, viable_share
+from ..engine import dry_run_report, run_to_file, select, viable_share
 
 AXIS_FLAGS = {"lam": "--lam", "delay_ms": "--delay-ms", "freq_hz": "--freq-hz", "duty": "--duty",
               "drop_height_m": "--drop-height-m", "k_total": "--k-total",
@@ -225,8 +228,13 @@ def cmd_boundary(args: argparse.Namespace) -> int:
 
 def cmd_sensitivity(args: argparse.Namespace) -> int:
     config = _config_from_args(args)
+    check_sensitivity(config)
     _check_json(args, force=args.force)
     _setup_jax(args.device)
+    if args.dry_run:
+        print(f"sensitivity {len(alternatives(config, calibrate=False)) + 1} sweeps of this grid (the baseline and each reading)\n"
+              + dry_run_report(config, device=args.device, backend=args.backend))
+        return 0
     result = run_sensitivity(config, device=args.device, backend=args.backend,
                              progress=not (args.quiet or args.json == "-"))
     _print_result(args, format_sensitivity(result), sensitivity_json(result))
@@ -237,6 +245,12 @@ def cmd_quadruped(args: argparse.Namespace) -> int:
     check_writable(Path(args.out), force=args.force)
     case_file = load_cases(args.cases)  # validated before anything compiles
     _setup_jax(args.device)
+    if args.dry_run:
+        cfg = case_file.config
+        print(f"quadruped   {len(case_file.cases)} cases of {cfg.duration_s:g} s at {cfg.timestep_s * 1e3:g} ms "
+              f"({cfg.n_steps} steps each) from {case_file.path or 'the shipped cases'}\n"
+              f"device      {select(args.device, args.backend).description}")
+        return 0
     result = run_cases(case_file, args.out, images=not args.no_images, device=args.device, force=args.force,
                        backend=args.backend)
     print(f"{result['simulator']} on {result['device']}")
@@ -260,6 +274,8 @@ def cmd_identify(args: argparse.Namespace) -> int:
         print(f"identify: {spec.n_combinations} combinations x {len(spec.cases.cases)} cases = "
               f"{spec.n_combinations * len(spec.cases.cases)} drops of {spec.duration_s:g} s", flush=True)
     _setup_jax(args.device)
+    if args.dry_run:
+        return 0
     result = run_identification(spec, args.out, device=args.device, backend=args.backend,
                                 progress=not (args.quiet or args.json == "-"), force=args.force, resume=args.resume,
                                 map_axes=map_axes, leg=not args.no_leg)
@@ -282,6 +298,9 @@ def cmd_scaling(args: argparse.Namespace) -> int:
         if used:
             raise ConfigError(f"sweep: {', '.join(used)} {'applies' if len(used) == 1 else 'apply'} only with --sweep")
         _check_json(args, force=args.force)
+        if args.dry_run:
+            print(f"scaling     the animal delay of {len(masses)} masses (no simulation; --sweep searches λ*)")
+            return 0
         _print_result(args, sc.format_delay_table(masses), sc.delay_table(masses))
         return 0
     axes = {k: parse_spec(k, getattr(args, k)) for k in ("freq_hz", "duty") if getattr(args, k)}
@@ -291,6 +310,10 @@ def cmd_scaling(args: argparse.Namespace) -> int:
     check_writable(Path(out), force=args.force or args.resume)
     _check_json(args, force=args.force)
     _setup_jax(args.device)
+    if args.dry_run:
+        print(f"scaling     {len(spec['masses'])} masses x {len(spec['freq_hz'])} rates x {len(spec['duty'])} duties: "
+              f"one boundary search per mass (tol {spec['tol']:g}, pre-scan {spec['prescan']})")
+        return 0
     result = sc.run_scaling(spec, out, device=args.device, backend=args.backend,
                             progress=not (args.quiet or args.json == "-"), force=args.force, resume=args.resume)
     figure = None if args.no_plots else str(sc.plot_scaling_file(result["path"]))
@@ -342,6 +365,15 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
 
 
 def cmd_analyze(args: argparse.Namespace) -> int:
+    try:
+        return _analyze(args)
+    except np.linalg.LinAlgError as err:  # a plant within the ranges whose matrices still overflow at this dt
+        raise ConfigError(f"params: the pendulum I = {args.inertia}, B = {args.damping}, K = {args.k_total}, "
+                          f"mgl = {args.mgl} cannot be discretised at dt = {args.dt:g} s ({err}); use a smaller --dt "
+                          "or other parameters") from None
+
+
+def _analyze(args: argparse.Namespace) -> int:
     base = an.PendulumParams.paper(length_m=args.length)
     params = an.PendulumParams(inertia=args.inertia if args.inertia is not None else base.inertia,
                                damping=args.damping, k_total=args.k_total,
@@ -356,20 +388,38 @@ def cmd_analyze(args: argparse.Namespace) -> int:
         return 0
     axes = {k: (None if getattr(args, k) is None else parse_spec(k, getattr(args, k)))
             for k in ("lam", "delay_ms", "freq_hz", "duty")}
-    check_writable(Path(args.out_dir) / "analysis.h5", force=args.force)
-    rep = run_analysis(args.out_dir, params, lam=axes["lam"],
-                       delay_s=None if axes["delay_ms"] is None else tuple(d * 1e-3 for d in axes["delay_ms"]),
-                       freq_hz=axes["freq_hz"], duty=axes["duty"], dt=args.dt)
+    out = Path(args.out_dir) / "analysis.h5"
+    check_writable(out, force=args.force, field="out_dir")
+    with OutputLock(out):  # one writer for analysis.h5 and its figures; checked again under the lock
+        check_writable(out, force=args.force, field="out_dir")
+        rep = run_analysis(args.out_dir, params, lam=axes["lam"],
+                           delay_s=None if axes["delay_ms"] is None else tuple(d * 1e-3 for d in axes["delay_ms"]),
+                           freq_hz=axes["freq_hz"], duty=axes["duty"], dt=args.dt)
     _print_result(args, lines(rep), rep)
     return 0
 
 
+def _whole(field: str, values) -> list[int]:
+    """Whole numbers, or one ConfigError naming `field`."""
+    bad = [v for v in values if not math.isfinite(v) or v != int(v)]
+    if bad:
+        raise ConfigError(f"{field}: {bad[0]!r} is not a whole number")
+    return [int(v) for v in values]
+
+
 def cmd_bench(args: argparse.Namespace) -> int:
     _check_json(args, force=args.force)
+    batches = _whole("batch", parse_spec("batch", args.batch))
+    native_batches = _whole("native_batch", parse_spec("native_batch", args.native_batch)) if args.native_batch else []
+    config = check_bench(batches, args.duration, args.repeats, args.native, native_batches, args.pybullet, args.chunk,
+                         args.model)
     _setup_jax(args.device)
-
-    batches = [int(b) for b in parse_spec("batch", args.batch)]
-    native_batches = [int(b) for b in parse_spec("native_batch", args.native_batch)] if args.native_batch else []
+    if args.dry_run:
+        print(f"bench       MJX batches {', '.join(map(str, batches))}"
+              + (f", MuJoCo C batches {', '.join(map(str, native_batches))}" if native_batches else "")
+              + f" of {config.duration_s:g} s ({config.n_steps} steps), {args.repeats} timed runs each; serial "
+              f"baselines: MuJoCo C {args.native}, PyBullet {args.pybullet} configurations")
+        return 0
     result = run_bench(batches, duration_s=args.duration, device=args.device, repeats=args.repeats,
                        native_configs=args.native, native_batches=native_batches, pybullet_configs=args.pybullet,
                        chunk=args.chunk, robot=args.model)
@@ -421,8 +471,15 @@ class _Help(argparse.ArgumentDefaultsHelpFormatter):
 AT_DEFAULTS = {"lam": 0.0, "delay_ms": 20.0, "freq_hz": 1000.0, "duty": 1.0}  # analyze --point
 
 
+class _Parser(argparse.ArgumentParser):
+    """A usage error is one line, like every other refused input (argparse prints the usage first)."""
+
+    def error(self, message: str):
+        self.exit(2, f"mjxsweep: error: {message} (see `{self.prog} --help`)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="mjxsweep", description="Drop-landing sweeps of hybrid-compliant legs on MuJoCo MJX.")
+    parser = _Parser(prog="mjxsweep", description="Drop-landing sweeps of hybrid-compliant legs on MuJoCo MJX.")
     sub = parser.add_subparsers(dest="command", required=True)
     f = _shared_flags()
 
@@ -457,11 +514,13 @@ def build_parser() -> argparse.ArgumentParser:
                    "(split - 1 simulations per bracket and round; 2: bisection); larger: fewer, larger batches")
     p.set_defaults(func=cmd_boundary)
     p = add("sensitivity", "rerun the leg's grid under each reading of what the paper leaves unstated (settling band "
-            "and origin, calibration, torque bound, one-way spring): changed cells, claims", "machine", "json", "quiet", "force")
+            "and origin, calibration, torque bound, one-way spring): changed cells, claims", "machine", "json", "quiet",
+            "force", "dry_run")
     _add_sweep_args(p)
     p.set_defaults(func=cmd_sensitivity)
     p = add("quadruped", "the paper's seven quadruped drop cases (verdicts vs the paper, figures, snapshots)",
-            "machine", "force", out=("outputs/quadruped_cases.h5", "; figures go next to it"), epilog="float32 MJX can misjudge a hip-servo case near its edge "
+            "machine", "force", "dry_run", out=("outputs/quadruped_cases.h5", "; figures go next to it"),
+            epilog="float32 MJX can misjudge a hip-servo case near its edge "
             "(docs/quadruped_identification.md); auto runs MuJoCo C (float64) on a CPU.")
     p.add_argument("--cases", metavar="FILE", help="case file (TOML; default: the shipped quadruped_cases.toml; "
                    "the shipped quadruped_cases_identified.toml is the identified model, "
@@ -470,6 +529,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_quadruped)
     p = add("identify", "sweep the quadruped's open modelling choices over the paper's seven cases and report which "
             "reproduce its outcomes (docs/quadruped_identification.md)", "machine", "force", "resume", "json", "quiet",
+            "dry_run",
             out=("outputs/quadruped_identification.h5", "; the agreement map goes next to it (.png)"))
     p.add_argument("--spec", metavar="FILE", help="identification file (TOML; default: the shipped "
                    "quadruped_identification.toml)")
@@ -483,7 +543,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_identify)
     p = add("scaling", "the animal delay 0.031·M^0.21 s per mass; with --sweep, the smallest λ a geometrically scaled "
             "leg of each mass needs to land with it, per control rate (docs/scaling.md)", "machine", "force", "resume",
-            "no_plots", "quiet", "json", out=(None, " (default outputs/scaling.h5); the figure goes next to it"))
+            "no_plots", "quiet", "json", "dry_run", out=(None, " (default outputs/scaling.h5); the figure goes next to it"))
     p.add_argument("--mass-kg", metavar="SPEC", help="masses in kg: a list 0.1,0.6,2, start:stop:step, or "
                    "log:START:STOP:N (N log-spaced values, ends included; default 0.1,0.6,2,10,100)")
     p.add_argument("--sweep", action="store_true", help="search λ* per mass and rate (the scaled leg, 0.01 .. 250 kg)")
@@ -510,7 +570,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--target", type=float, default=0.10, help="peak compression as a fraction of leg length")
     p.set_defaults(func=cmd_calibrate)
     p = add("bench", "throughput of the MJX rollout at several batch sizes and the MuJoCo C baseline", "device",
-            "force", "json")
+            "force", "json", "dry_run")
     p.add_argument("--batch", default="1024,4725", help="batch sizes (comma list)")
     p.add_argument("--duration", type=float, default=2.0, help="simulated seconds per configuration")
     p.add_argument("--repeats", type=int, default=2, help="timed runs per batch (the best is reported)")
@@ -571,8 +631,9 @@ def main(argv: list[str] | None = None, handlers: tuple[dict, list[int]] | None 
             if args.command == "sweep" else "")
     try:
         return args.func(args)
-    except MjxsweepError as err:
-        print(f"mjxsweep: error: {err}", file=sys.stderr)
+    except MjxsweepError as err:  # one line, also for a library's multi-line message (MuJoCo's XML errors)
+        text = "; ".join(line.strip() for line in str(err).splitlines() if line.strip())
+        print(f"mjxsweep: error: {text}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:  # a SIGINT that reached Python's own handler first
         print(f"mjxsweep: stopped by SIGINT{kept}", file=sys.stderr)

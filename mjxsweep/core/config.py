@@ -365,6 +365,12 @@ def read_toml(path: str | Path, field: str) -> dict[str, Any]:
             return tomllib.load(fh)
     except FileNotFoundError:
         raise ConfigError(f"{field}: file {str(path)!r} does not exist") from None
+    except IsADirectoryError:
+        raise ConfigError(f"{field}: {path} is a directory, not a TOML file") from None
+    except OSError as err:
+        raise ConfigError(f"{field}: cannot read {path}: {err.strerror or err}") from None
+    except UnicodeDecodeError:
+        raise ConfigError(f"{field}: {path} is not a text file (TOML is UTF-8 text)") from None
     except tomllib.TOMLDecodeError as err:
         raise ConfigError(f"{field}: {path} is not valid TOML: {err}") from None
 

@@ -115,10 +115,10 @@ def bench_serial(name: str, drop: Callable, config: SweepConfig, n_configs: int)
             "run_s": t["best_s"] / n_configs, "config_steps_per_s": n_configs * config.n_steps / t["best_s"]}
 
 
-def run_bench(batches: list[int], duration_s: float = 2.0, device: str | None = None, repeats: int = 2,
-              native_configs: int = 8, native_batches: list[int] = (), pybullet_configs: int = 4,
-              chunk: int = 0, robot: str = "leg") -> dict:
-    """All rows in one run: the serial baselines, then the engine (MuJoCo C batches, then MJX batches)."""
+def check_bench(batches: list[int], duration_s: float = 2.0, repeats: int = 2, native_configs: int = 8,
+                native_batches: list[int] = (), pybullet_configs: int = 4, chunk: int = 0,
+                robot: str = "leg") -> SweepConfig:
+    """The benchmark's inputs, checked before anything compiles; the config every row runs."""
     if chunk < 0:
         raise ConfigError(f"chunk: {chunk!r} is out of range; allowed: 0 (automatic) or a number of rows >= 1")
     for name, values, lo, hi in (("batch", batches, 1, 10**8), ("native_batch", native_batches, 1, 10**7),
@@ -127,7 +127,14 @@ def run_bench(batches: list[int], duration_s: float = 2.0, device: str | None = 
         for v in values:
             if not (isinstance(v, int) and lo <= v <= hi):
                 raise ConfigError(f"{name}: {v!r} is out of range; allowed: {lo} .. {hi:.0e}")
-    config = robot_config({"duration_s": duration_s, "final_window_s": min(0.2, duration_s / 2)}, robot)
+    return robot_config({"duration_s": duration_s, "final_window_s": min(0.2, duration_s / 2)}, robot)
+
+
+def run_bench(batches: list[int], duration_s: float = 2.0, device: str | None = None, repeats: int = 2,
+              native_configs: int = 8, native_batches: list[int] = (), pybullet_configs: int = 4,
+              chunk: int = 0, robot: str = "leg") -> dict:
+    """All rows in one run: the serial baselines, then the engine (MuJoCo C batches, then MJX batches)."""
+    config = check_bench(batches, duration_s, repeats, native_configs, native_batches, pybullet_configs, chunk, robot)
     devs = pick_devices(device)
     rob = get_robot(robot)
     rows = []

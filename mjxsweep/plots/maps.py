@@ -13,7 +13,7 @@ from matplotlib.figure import Figure
 from ..analysis.link import agreement, analytic_stable
 from ..core.config import ConfigError
 from ..robots import ModelError
-from ..storage.results import read_results
+from ..storage.results import make_dir, read_results, write_figure
 
 FAILED_GREY = "#c8c8c8"
 
@@ -68,7 +68,7 @@ def plot_map_at(data: dict[str, Any], path: Path, freq_index: int = -1, duty_ind
     ax.set_ylabel(r"passive compliance ratio $\lambda$")
     n_ok = int(viable[:, :, fi, di].sum())
     ax.set_title(f"{freq[fi]:g} Hz, duty {duty[di]:.0%}: {n_ok}/{viable[:, :, fi, di].size} viable (grey: failed)")
-    fig.savefig(path, dpi=130)
+    write_figure(fig, path, dpi=130)
     return path
 
 
@@ -97,7 +97,7 @@ def plot_panels(data: dict[str, Any], path: Path, boundary: np.ndarray | None = 
             if j == 0:
                 ax.set_ylabel(r"$\lambda$")
     fig.colorbar(mesh, ax=axes, label="settling time (s); grey: failed", shrink=0.8)
-    fig.savefig(path, dpi=110)
+    write_figure(fig, path, dpi=110)
     return path
 
 
@@ -126,7 +126,7 @@ def plot_trajectories(data: dict[str, Any], path: Path, max_lines: int = 8, fig:
     ax.set_xlabel("time since release (s)")
     ax.set_ylabel("hip height (m)")
     ax.legend(fontsize=7, loc="upper right")
-    fig.savefig(path, dpi=130)
+    write_figure(fig, path, dpi=130)
     return path
 
 
@@ -151,7 +151,7 @@ def plot_file(path: str | Path, out_dir: str | Path | None = None, overlay: bool
     path = Path(path)
     data = read_results(path)
     out_dir = Path(out_dir) if out_dir else path.parent
-    out_dir.mkdir(parents=True, exist_ok=True)
+    make_dir(out_dir, "out_dir")
     stem = path.stem
     boundary = analytic_overlay(data)[0] if overlay else None
     return [plot_map_at(data, out_dir / f"{stem}_map.png", boundary=boundary),

@@ -117,6 +117,8 @@ class ChunkStore:
         if resume and self.dir.is_dir():
             try:
                 theirs = json.loads((self.dir / META).read_text())
+                if not isinstance(theirs, dict):
+                    raise ValueError("not a JSON object")
             except (OSError, ValueError):
                 raise StorageError(f"resume: {self.dir / META} is missing or damaged; pass --force to start over") \
                     from None

@@ -24,6 +24,11 @@ class OutputLock:
 
     def __init__(self, out: Path):
         self.path = lock_path(out)
+        self.made = []  # the folders made for the output, deepest first: removed again if they stay empty
+        folder = self.path.parent.absolute()
+        while not folder.exists() and folder != folder.parent:
+            self.made.append(folder)
+            folder = folder.parent
         try:  # a new output folder (e.g. outputs/ in an empty working directory) is made here, before the lock
             self.path.parent.mkdir(parents=True, exist_ok=True)
         except OSError as err:
@@ -62,3 +67,8 @@ class OutputLock:
             self.path.unlink()
         os.close(self.fd)
         self.fd = None
+        for folder in self.made:  # a refused or failed run leaves no empty folder behind
+            try:
+                folder.rmdir()
+            except OSError:
+                break

@@ -229,6 +229,29 @@ def write_bytes_atomic(path: Path, data, *, field: str = "out", full_disk_hint: 
     return path
 
 
+def make_dir(path: str | Path, field: str) -> Path:
+    """The folder `path` (and its parents) made if missing; a file in its place or a folder that cannot be made is
+    one StorageError naming `field`."""
+    path = Path(path)
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except FileExistsError:
+        raise StorageError(f"{field}: {path} (or a folder above it) is a file, not a directory") from None
+    except OSError as err:
+        raise StorageError(f"{field}: cannot make the folder {path}: {err.strerror}") from None
+    if not os.access(path, os.W_OK):
+        raise StorageError(f"{field}: directory {path} is not writable")
+    return path
+
+
+def write_figure(fig, path: str | Path, *, dpi: int = 110, field: str = "figure") -> Path:
+    """A matplotlib Figure drawn to PNG in memory, then written like every other output (write_bytes_atomic): a full
+    disk or a folder that is a file is one StorageError naming `field`, and no half-written PNG is left."""
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=dpi)
+    return write_bytes_atomic(Path(path), buf.getvalue(), field=field)
+
+
 def _write_gridded(fh, fmt, axes, axis_units, metrics, specs, status_codes, config, attrs, extra, shape) -> None:
     fh.attrs["format"] = fmt
     scales = [write_scale(fh, name, values, axis_units[name]) for name, values in axes.items()]

@@ -17,7 +17,7 @@ from ..analysis.link import analytic_stable
 from ..core.config import ConfigError
 from ..plots.maps import draw_map, spread
 from ..robots import ModelError
-from ..storage import read_results
+from ..storage import make_dir, read_results, write_figure
 from .boundary import read_boundary
 
 FINE = 401  # λ values of the analytic boundary (step 0.0025)
@@ -85,7 +85,7 @@ def plot_boundary_curves(data: dict[str, Any], path: Path, analytic: np.ndarray 
     tol = data["attrs"]["tol"]
     fig.suptitle(f"boundary to {tol:g}{'' if data['along'] == 'lam' else ' ms'} from "
                  f"{int(data['attrs']['n_simulations'])} simulations", fontsize=10)
-    fig.savefig(path, dpi=120)
+    write_figure(fig, path, dpi=120)
     return path
 
 
@@ -128,7 +128,7 @@ def plot_boundary_panels(data: dict[str, Any], path: Path, analytic: np.ndarray 
         fig.colorbar(mesh, ax=axes, label="settling time (s); grey: failed", shrink=0.8)
     fig.suptitle("black: the searched boundary" + ("; dashed red: linearised leg" if analytic is not None else ""),
                  fontsize=10)
-    fig.savefig(path, dpi=110)
+    write_figure(fig, path, dpi=110)
     return path
 
 
@@ -138,7 +138,7 @@ def plot_boundary_file(path: str | Path, out_dir: str | Path | None = None, over
     path = Path(path)
     data = read_boundary(path)
     out_dir = Path(out_dir) if out_dir else path.parent
-    out_dir.mkdir(parents=True, exist_ok=True)
+    make_dir(out_dir, "out_dir")
     analytic = analytic_star(data) if overlay else None
     sweep = read_results(over) if over else None
     if sweep is not None and len(sweep["axes"]) != 4:

@@ -29,7 +29,7 @@ from ..core.grid import points
 from ..core.metrics import STATUS_TABLE
 from ..robots import get_robot, model_path, robot_config
 from ..engine import Machine, SaveAt, run, select
-from ..storage import OutputLock, check_writable, metric_specs, now, write_gridded, write_labelled, write_scale
+from ..storage import OutputLock, check_writable, metric_specs, now, write_figure, write_gridded, write_labelled, write_scale
 
 CASES_TOML = "quadruped_cases.toml"
 FORMAT_CASES = "mjxsweep.quadruped_cases/1"
@@ -350,8 +350,7 @@ def plot_case(path: Path, case_file: CaseFile, i: int, res: dict[str, Any], fig:
     paper = "" if c.paper_success is None else f"; paper: {'success' if c.paper_success else 'failure'}"
     fig.suptitle(f"case {c.case}: K = {c.k_total:g} Nm/rad, λ = {c.lam:g}, {c.freq_hz:g} Hz, {c.delay_ms:g} ms, "
                  f"drop {c.drop_height_m:g} m — ours: {verdict}{paper}", fontsize=9)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
+    write_figure(fig, path, dpi=110)
     return path
 
 
@@ -416,8 +415,7 @@ def _render_job(job_path: str) -> None:
             ax.imshow(img)
             ax.set_axis_off()
             fig.suptitle(str(title), fontsize=10, y=0.995)
-            Path(str(path)).parent.mkdir(parents=True, exist_ok=True)
-            fig.savefig(str(path))
+            write_figure(fig, str(path), dpi=100)
     finally:
         renderer.close()
     sys.stdout.flush()

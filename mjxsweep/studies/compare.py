@@ -16,8 +16,10 @@ reported as e_sim2real_sq. The offset is 0 unless given or searched (`align`).
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import dataclasses
+import io
 import json
 import math
 import time
@@ -39,7 +41,7 @@ from ..core.metrics import STATUS_TABLE, Status
 from ..engine import SaveAt, run, simulate_points, validate
 from ..plots.maps import FAILED_GREY
 from ..robots import ROBOTS, get_robot, make_config, robot_config
-from ..storage import StorageError, check_writable
+from ..storage import OutputLock, StorageError, check_writable, write_bytes_atomic, write_figure
 
 GOOD_PCT = 6.0  # the paper's threshold of a good sim-to-real agreement (e_sim2real in %)
 CONFIG_KEYS = AXES  # every drop needs these: lam, delay_ms, freq_hz, duty
@@ -103,17 +105,22 @@ def _check_key(key: str, where: str, extra: tuple[str, ...] = ()) -> None:
 def _rows(path: Path):
     """(line number, cells) of the non-empty, non-comment lines; the `# key = value` lines as (lineno, key, value)."""
     rows, header = [], []
-    with path.open(newline="") as fh:
-        for lineno, line in enumerate(fh, 1):
-            text = line.strip()
-            if not text:
-                continue
-            if text.startswith("#"):
-                if "=" in text:
-                    key, value = (p.strip() for p in text[1:].split("=", 1))
-                    header.append((lineno, key, value))
-                continue
-            rows.append((lineno, [c.strip() for c in next(csv.reader([text]))]))
+    try:
+        content = path.read_bytes().decode("utf-8-sig")
+    except UnicodeDecodeError:
+        raise ConfigError(f"measured: {path} is not a text file (a CSV is UTF-8 text)") from None
+    except OSError as err:
+        raise ConfigError(f"measured: cannot read {path}: {err.strerror or err}") from None
+    for lineno, line in enumerate(content.splitlines(), 1):
+        text = line.strip()
+        if not text:
+            continue
+        if text.startswith("#"):
+            if "=" in text:
+                key, value = (p.strip() for p in text[1:].split("=", 1))
+                header.append((lineno, key, value))
+            continue
+        rows.append((lineno, [c.strip() for c in next(csv.reader([text]))]))
     return rows, header
 
 
@@ -478,28 +485,32 @@ def run_compare(source: str | Path, overrides: dict[str, Any] | None = None, *, 
         raise ConfigError("offset: give --offset S or --align (search the shift), not both")
     src = Path(source)
     inputs = [src, *(src.glob("*") if src.is_dir() else [])]
-    for path, field in ((plot_path, "plot"), (json_path, "json"), (csv_path, "csv")):
+    outs = [(path, field) for path, field in ((plot_path, "plot"), (json_path, "json"), (csv_path, "csv")) if path]
+    for path, field in outs:
         _check_out(path, field, force, inputs)
     mode = source_mode(source)
     drops, config = load_drops(source, overrides)
-    result = compare_drops(drops, config, offset_s=offset_s or 0.0, align=align, backend=backend, device=device)
-    result["mode"] = mode
-    if plot_path is not None:
-        Path(plot_path).parent.mkdir(parents=True, exist_ok=True)
-        if mode == "csv":
-            plot_trajectory(result, drops[0], plot_path)
-        else:
-            plot_map(result["rows"], plot_path)
-        result["figure"] = str(plot_path)
-    if json_path is not None:
-        Path(json_path).parent.mkdir(parents=True, exist_ok=True)
-        Path(json_path).write_text(json.dumps(json_report(result), indent=2) + "\n")
-    if csv_path is not None:
-        Path(csv_path).parent.mkdir(parents=True, exist_ok=True)
-        with Path(csv_path).open("w", newline="") as fh:
-            w = csv.DictWriter(fh, fieldnames=TABLE_COLUMNS, extrasaction="ignore")
+    with contextlib.ExitStack() as held:  # one writer per output, each checked again under its lock
+        for path, field in outs:
+            held.enter_context(OutputLock(Path(path)))
+            _check_out(path, field, force, inputs)
+        result = compare_drops(drops, config, offset_s=offset_s or 0.0, align=align, backend=backend, device=device)
+        result["mode"] = mode
+        if plot_path is not None:
+            if mode == "csv":
+                plot_trajectory(result, drops[0], plot_path)
+            else:
+                plot_map(result["rows"], plot_path)
+            result["figure"] = str(plot_path)
+        if json_path is not None:
+            write_bytes_atomic(Path(json_path), (json.dumps(json_report(result), indent=2) + "\n").encode(),
+                               field="json")
+        if csv_path is not None:
+            table = io.StringIO(newline="")
+            w = csv.DictWriter(table, fieldnames=TABLE_COLUMNS, extrasaction="ignore")
             w.writeheader()
             w.writerows(result["rows"])
+            write_bytes_atomic(Path(csv_path), table.getvalue().encode(), field="csv")
     return result
 
 
@@ -597,7 +608,7 @@ def plot_trajectory(result: dict[str, Any], drop: Drop, path: str | Path, fig: F
     ax.set_title(f"λ={r['lam']:g}, {r['freq_hz']:g} Hz, {r['delay_ms']:g} ms, DC {r['duty']:.0%}: "
                  f"e_sim2real = {r['e_sim2real_pct']:.2f} % (RMS {r['rmse_m'] * 1e3:.1f} mm)")
     ax.legend()
-    fig.savefig(path, dpi=130)
+    write_figure(fig, path, dpi=130)
     return Path(path)
 
 
@@ -664,7 +675,7 @@ def plot_map(rows: list[dict[str, Any]], path: str | Path, threshold_pct: float 
     fig.suptitle(f"Sim-to-real over {s['drops']} drops: verdicts agree in {s['agree']}; good (viable in both, "
                  f"e_sim2real < {threshold_pct:g} %) {s['good']}; failed in both {s['failed_both']}; disagree "
                  f"{s['disagree']}", fontsize=10)
-    fig.savefig(path, dpi=130)
+    write_figure(fig, path, dpi=130)
     return Path(path)
 
 

@@ -33,7 +33,7 @@ from ..core.metrics import STATUS_TABLE
 from ..engine import run_stored, run_sweep, select, validate
 from ..robots import get_robot, robot_config
 from ..robots import model_path
-from ..storage import BatchStore, batch_job_to_file, write_gridded, write_labelled
+from ..storage import BatchStore, batch_job_to_file, write_figure, write_gridded, write_labelled
 
 FORMAT = "mjxsweep.quadruped_identification/1"
 IDENT_TOML = "quadruped_identification.toml"
@@ -480,8 +480,7 @@ def plot_agreement(result: dict[str, Any], path: str | os.PathLike, axes: tuple[
             ax.set_title(f"{labels['model'][i]}, {labels['criterion'][j]} criterion", fontsize=9)
     fig.colorbar(im, ax=grid, label=f"cases agreeing (best over the rest, of {full})")
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=120)
+    write_figure(fig, path, dpi=120)
     return path
 
 
@@ -507,8 +506,7 @@ def plot_leg_maps(result: dict[str, Any], path: str | os.PathLike, fig: Figure |
     if im is not None:
         fig.colorbar(im, ax=axes, label="viable share over rates and duties")
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=120)
+    write_figure(fig, path, dpi=120)
     return path
 
 

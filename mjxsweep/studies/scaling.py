@@ -34,7 +34,7 @@ from ..core.grid import AXIS_UNITS, axis_values
 from ..core.metrics import STATUS_TABLE
 from ..robots import get_robot, robot_config
 from ..robots.scaled_leg import MASS_RANGE_KG, REFERENCE_MASS_KG, check_mass, scaled_leg
-from ..storage import BatchStore, StorageError, batch_job_to_file, write_gridded, write_labelled
+from ..storage import BatchStore, StorageError, batch_job_to_file, write_figure, write_gridded, write_labelled
 from .boundary import make_search, search_boundary
 
 LAW_COEFF_S = 0.031  # s at 1 kg
@@ -340,8 +340,7 @@ def plot_scaling_file(path: str | os.PathLike, out: str | os.PathLike | None = N
                  f"({int(d['attrs']['n_simulations'])} simulations); dashed, the linearised leg's landing under the "
                  "same viability rule", fontsize=9)
     target = Path(out) if out else path.with_name(f"{path.stem}_lam_star.png")
-    target.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(target, dpi=110)
+    write_figure(fig, target, dpi=110)
     return target
 
 

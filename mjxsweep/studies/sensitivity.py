@@ -68,11 +68,16 @@ def _claim_details(viable: np.ndarray, cfg: SweepConfig) -> dict[str, Any]:
             "lam_lands_to_60ms": plain(lowest_from_which_all(lam, ok))}
 
 
+def check_sensitivity(config: SweepConfig) -> None:
+    """The claims are the single leg's, over λ × delay × rate × duty."""
+    if config.robot != "leg" or len(config.grid_shape) != 4:
+        raise ConfigError("sensitivity: the single leg's claims need the leg over λ × delay × rate × duty only")
+
+
 def run_sensitivity(config: SweepConfig, alts: list[Alternative] | None = None, *, device=None, backend="auto",
                     progress=True) -> dict[str, Any]:
     """Each alternative's sweep of `config`'s grid; per alternative the changed cells and the claims."""
-    if config.robot != "leg" or len(config.grid_shape) != 4:
-        raise ConfigError("sensitivity: the single leg's claims need the leg over λ × delay × rate × duty only")
+    check_sensitivity(config)
     alts = alternatives(config) if alts is None else alts
     rows, base = [], None
     for alt in alts:
