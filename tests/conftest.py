@@ -40,6 +40,13 @@ def quad_case_file():
 
 @pytest.fixture(scope="session")
 def quad_cases(quad_case_file, tmp_path_factory):
-    """`run_cases` end to end (one MJX batch through the engine, HDF5, figures, images) on QUAD_POINTS, 1.5 s."""
+    """`run_cases` end to end (one MuJoCo C batch through the engine, HDF5, figures, images) on QUAD_POINTS, 1.5 s."""
     return run_cases(quad_case_file, tmp_path_factory.mktemp("cases") / "quadruped_cases.h5", images=True,
+                     backend="native")
+
+
+@pytest.fixture(scope="session")
+def quad_cases_mjx(quad_case_file, tmp_path_factory):
+    """The same cases as one MJX batch (the slow tier: the quadruped's MJX compile is the suite's longest)."""
+    return run_cases(quad_case_file, tmp_path_factory.mktemp("cases_mjx") / "quadruped_cases.h5", images=False,
                      backend="mjx")

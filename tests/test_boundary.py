@@ -134,6 +134,7 @@ def test_boundary_agrees_with_a_grid_of_the_same_engine(tmp_path):
     assert all(t > 0 for t in per_batch["batch_run_s"]) and sum(per_batch["batch_run_s"]) <= res["stats"]["run_s"] + 1e-3
 
 
+@pytest.mark.slow
 def test_a_killed_search_resumes_to_the_same_file(tmp_path):
     """SIGKILL from outside as soon as the pre-scan batch is on disk; --resume reuses it; the file equals an
     uninterrupted search's."""

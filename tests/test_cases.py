@@ -35,8 +35,8 @@ def test_cases_file_figures_and_images(run, mjx_run):
     assert f["data"]["paper_success"].tolist() == [-1, -1, -1]  # not reported in this case file
     assert f["data"]["delay_s"].tolist() == pytest.approx([0.0, 0.0, 0.012])
     assert f["attrs"]["format"] == "mjxsweep.quadruped_cases/1" and "mujoco" in f["attrs"]["versions"]
-    assert json.loads(f["attrs"]["timings"])["compile_s"] > 0 and f["config"]["criteria"]["final_window_s"] == 0.3
-    assert f["attrs"]["simulator"] == run["simulator"] == "MJX (float32)"
+    assert json.loads(f["attrs"]["timings"])["compile_s"] >= 0 and f["config"]["criteria"]["final_window_s"] == 0.3
+    assert f["attrs"]["simulator"] == run["simulator"] == "MuJoCo C (float64)"
     with xr.open_dataset(run["path"], engine="h5netcdf") as ds:
         assert ds["final_height_m"].dims == ("case",) and ds["base_height_m"].dims == ("case", "time_s")
         assert ds["final_height_m"].attrs["units"] == "m"
@@ -50,12 +50,18 @@ def test_cases_file_figures_and_images(run, mjx_run):
     assert [r["agrees_with_paper"] for r in run["rows"]] == [None, None, None]
 
 
-def test_cases_on_mujoco_c_name_their_simulator_and_agree_with_mjx(run, quad_case_file, tmp_path):
-    """`mjxsweep quadruped --backend native`: the same cases on MuJoCo C (float64), the simulator in the file."""
-    native = cases.run_cases(quad_case_file, tmp_path / "native.h5", images=False, backend="native")
-    assert native["simulator"] == read_cases_file(native["path"])["attrs"]["simulator"] == "MuJoCo C (float64)"
-    assert [r["viable"] for r in native["rows"]] == [r["viable"] for r in run["rows"]]
-    for a, b in zip(native["rows"], run["rows"]):
+def test_cases_on_mujoco_c_name_their_simulator(run):
+    """`mjxsweep quadruped --backend native`: MuJoCo C (float64), the simulator named in the file."""
+    assert run["simulator"] == read_cases_file(run["path"])["attrs"]["simulator"] == "MuJoCo C (float64)"
+
+
+@pytest.mark.slow
+def test_cases_on_mjx_agree_with_mujoco_c(run, quad_cases_mjx):
+    """The same cases as one MJX batch (float32): the same verdicts, final heights within 1 mm."""
+    native, mjx = run, quad_cases_mjx
+    assert "MJX" in mjx["simulator"]
+    assert [r["viable"] for r in native["rows"]] == [r["viable"] for r in mjx["rows"]]
+    for a, b in zip(native["rows"], mjx["rows"]):
         assert a["final_height_m"] == pytest.approx(b["final_height_m"], abs=1e-3)
 
 
@@ -179,8 +185,8 @@ def test_two_quadruped_runs_on_one_output_the_second_is_refused(tmp_path):
     import sys
     import time
 
-    text = default_cases_path().read_text().replace("duration_s = 10.0", "duration_s = 1.0").replace(
-        "snapshot_s = [0.0, 4.0, 10.0]", "snapshot_s = [0.0, 1.0]")
+    text = default_cases_path().read_text().replace("duration_s = 10.0", "duration_s = 0.6").replace(
+        "snapshot_s = [0.0, 4.0, 10.0]", "snapshot_s = [0.0, 0.6]")
     case_toml = tmp_path / "cases.toml"
     case_toml.write_text(text)
     out = tmp_path / "q.h5"

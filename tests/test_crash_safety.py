@@ -75,7 +75,7 @@ def _wait_for(proc, ready, timeout_s: float = 300.0) -> None:
         time.sleep(0.005)
 
 
-@pytest.mark.parametrize("trials", [4, pytest.param(10, marks=SLOW), pytest.param(100, marks=SLOW)])
+@pytest.mark.parametrize("trials", [pytest.param(n, marks=SLOW) for n in (4, 10, 100)])  # default: the kill tests below
 def test_sigkill_at_random_instants_always_resumes_to_the_same_file(reference_file, tmp_path, trials):
     """SIGKILL at instants spread over the run: each trial waits for one stage (the process started, the partial
     folder made, k of the 5 chunks stored, the final file written), then a random extra 0-50 ms, then kills."""
@@ -190,7 +190,7 @@ def small_disk(tmp_path):
     subprocess.run(["umount", "-l", str(mnt)], capture_output=True)
 
 
-@pytest.mark.parametrize("room_kb", [12, 60])  # full during the chunks, full at the final file
+@pytest.mark.parametrize("room_kb", [pytest.param(12, marks=SLOW), 60])  # full during the chunks, at the final file
 def test_a_full_disk_is_one_line_and_a_resume_finishes(reference_file, small_disk, room_kb):
     free = os.statvfs(small_disk).f_bavail * os.statvfs(small_disk).f_frsize
     filler = small_disk / "filler"

@@ -68,6 +68,7 @@ def test_the_fast_step_has_no_while_loop_and_no_cholesky_call(leg):
     assert "stablehlo.while" in only_cholesky and not CHOLESKY_CALL.search(only_cholesky)
 
 
+@pytest.mark.slow
 def test_fast_step_matches_the_library_step(leg):
     """Masked solver loop: bit-identical. Unrolled Cholesky: the same physics up to float32 rounding."""
     config, sim, model, data = leg

@@ -168,6 +168,7 @@ def test_leg_claims_on_synthetic_maps():
     assert leg_claims(w, lam, delay, freq)["hybrid_lands_to_60ms"]
 
 
+@pytest.mark.slow
 def test_a_killed_identification_resumes_from_its_finished_blocks(tmp_path):
     """SIGKILL from outside as soon as the first block (model × criterion) is on disk; --resume reuses it, computes
     the other, and gives the verdicts of an uninterrupted run; a second process on the same output is refused."""

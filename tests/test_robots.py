@@ -80,6 +80,7 @@ def test_tiny_sweep_is_written_and_read_back(robot, tmp_path):
     assert res["timings"]["n_simulated"] == 5 + (config.settle_band_m == 0)  # 4 at λ = 0, 1 at λ = 1
 
 
+@pytest.mark.slow
 def test_the_test_robot_on_mjx_matches_mujoco_c():
     robot = Biped()
     config = robot_config(TINY, robot)

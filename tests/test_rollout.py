@@ -134,7 +134,14 @@ def numpy_verdict(out, cfg, layout):
             "peak_knee_deg": math.degrees(knees.max()), "pitch_deg": pitch}
 
 
-def test_quadruped_mjx_matches_mujoco_c(quad, quad_c, quad_case_file):
+@pytest.fixture(scope="module")
+def quad_mjx(quad_cases_mjx):
+    return read_cases_file(quad_cases_mjx["path"])["data"]
+
+
+@pytest.mark.slow
+def test_quadruped_mjx_matches_mujoco_c(quad_mjx, quad_c, quad_case_file):
+    quad = quad_mjx
     layout = QUAD.layout(QUAD.load())
     for i, ref in enumerate(quad_c):
         dh = np.abs(quad["base_height_m"][i] - ref["heights"])
@@ -246,7 +253,7 @@ def c_option_heights(config, lam, delay_ms, freq, opts, converged=False):
     return out["heights"]
 
 
-@pytest.mark.parametrize("backend", ["mjx", "native"])
+@pytest.mark.parametrize("backend", [pytest.param("mjx", marks=pytest.mark.slow), "native"])
 def test_model_options_match_hand_set_mujoco_c(option_config, backend):
     heights = simulate_points(option_config, backend=backend, **option_columns(option_config))
     short = int(0.3 / option_config.timestep_s)
@@ -278,6 +285,7 @@ TOL_X64_M = 1e-6  # MJX float64 vs MuJoCo C float64 on the MJCF's own solver, 0.
 # MJX: 0.009-0.023 mm at the same points)
 
 
+@pytest.mark.slow
 def test_mjx_in_float64_is_mujoco_c_on_the_same_solver(option_config):
     """Under jax_enable_x64 MJX's physics runs in float64 (the controller and metric stages stay float32): the
     check that settled which simulator was right about the hip servos (docs/quadruped_identification.md). Runs

@@ -78,6 +78,7 @@ SHARDED = textwrap.dedent("""
 """)
 
 
+@pytest.mark.slow
 def test_sharded_over_two_fake_cpu_devices_is_identical():
     env = {**os.environ, "XLA_FLAGS": "--xla_force_host_platform_device_count=2", "JAX_PLATFORMS": "cpu"}
     proc = subprocess.run([sys.executable, "-c", SHARDED.format(tiny=TINY)], capture_output=True, text=True, env=env,
@@ -134,6 +135,7 @@ def test_gpu_chunk_is_capped_by_the_fastest_size_and_by_free_memory():
     assert auto_chunk_limit(SimpleNamespace(platform="gpu", memory_stats=lambda: None), 2000, leg) == 16_384
 
 
+@pytest.mark.slow
 def test_backends_agree_at_the_extremes_of_the_validated_ranges():
     """The stiffest knee the step integrates stably, delays of 0 and 70 ms, 1 Hz and 1 kHz, λ 0 and 1, drops from
     just above the floor and from 2 m, an unbounded motor: the two backends give the same statuses, and a passive

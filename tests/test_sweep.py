@@ -56,6 +56,7 @@ def test_status_is_consistent_with_metrics(small_sweep, small_config):
     assert np.all(small_sweep.metrics["motor_energy_j"][small_sweep.metrics["status"] >= 0] >= 0)
 
 
+@pytest.mark.slow
 def test_same_size_grid_does_not_recompile(small_config, monkeypatch):
     import mjxsweep.engine.backends as sweep_module
 
@@ -114,18 +115,21 @@ def test_identical_neighbours_form_runs():
     assert list(run_starts(flat_grid(cfg), 3, 6)) == [3, 4]  # a shard starts a run at its first configuration
 
 
-def test_dedupe_gives_the_same_metrics_as_simulating_everything(small_config, small_sweep):
-    full = run_sweep(small_config, backend="mjx", progress=False, dedupe=False)
+@pytest.mark.parametrize("backend", ["native", pytest.param("mjx", marks=pytest.mark.slow)])
+def test_dedupe_gives_the_same_metrics_as_simulating_everything(small_config, backend):
+    deduped = run_sweep(small_config, backend=backend, progress=False)
+    full = run_sweep(small_config, backend=backend, progress=False, dedupe=False)
     assert full.timings["n_simulated"] == small_config.n_configs + 1
-    assert small_sweep.timings["n_simulated"] == 20  # 19 distinct + the reference
+    assert deduped.timings["n_simulated"] == 20  # 19 distinct + the reference
     for k, v in full.metrics.items():
         # float32 sums over the run (energy, RMS) round differently in programs of another batch size
-        np.testing.assert_allclose(small_sweep.metrics[k], v, rtol=1e-5, atol=1e-7, err_msg=k)
-    assert set(full.trajectories) == set(small_sweep.trajectories)
+        np.testing.assert_allclose(deduped.metrics[k], v, rtol=1e-5, atol=1e-7, err_msg=k)
+    assert set(full.trajectories) == set(deduped.trajectories)
     for f, traj in full.trajectories.items():
-        np.testing.assert_allclose(small_sweep.trajectories[f], traj, atol=1e-6)  # float32, as above (measured 1.8e-7)
+        np.testing.assert_allclose(deduped.trajectories[f], traj, atol=1e-6)  # float32, as above (measured 1.8e-7)
 
 
+@pytest.mark.slow
 def test_program_cache_skips_tracing_on_a_rerun(small_config, tmp_path, monkeypatch):
     import jax
 

@@ -301,6 +301,8 @@ def _coerce(name: str, value: Any) -> Any:
     default = FIELDS[name].default
     if name in AXES or name in EXTRA_AXES:
         seq = value if isinstance(value, (list, tuple)) else [value]
+        if any(isinstance(v, bool) for v in seq):  # TOML true is not the number 1
+            raise ConfigError(f"{name}: expected a list of numbers, got {value!r}")
         try:
             return tuple(float(v) for v in seq)
         except (TypeError, ValueError):

@@ -20,14 +20,21 @@ def _steps(seconds: np.ndarray, dt: float) -> np.ndarray:
     return np.floor(np.asarray(seconds) / dt + 0.5).astype(np.int32)
 
 
+WARN_EACH = 5  # rounded values named one by one; the rest in one line
+
+
 def period_steps(freq_hz: np.ndarray, dt: float) -> np.ndarray:
     """Control period (whole physics steps) of each frequency; warns once per frequency that had to be rounded."""
     freq_hz = np.asarray(freq_hz, dtype=float)
     steps = np.maximum(_steps(1.0 / freq_hz, dt), 1)
-    for f, n in zip(freq_hz.ravel(), steps.ravel()):
-        if not math.isclose(n * dt, 1.0 / f, rel_tol=1e-9, abs_tol=1e-12):
-            warnings.warn(f"freq_hz: {f:g} Hz has a period of {1e3 / f:g} ms, not a whole number of "
-                          f"{dt * 1e3:g} ms physics steps; rounded to {n} steps = {1.0 / (n * dt):g} Hz", stacklevel=2)
+    rounded = [(f, n) for f, n in zip(freq_hz.ravel(), steps.ravel())
+               if not math.isclose(n * dt, 1.0 / f, rel_tol=1e-9, abs_tol=1e-12)]
+    for f, n in rounded[:WARN_EACH]:
+        warnings.warn(f"freq_hz: {f:g} Hz has a period of {1e3 / f:g} ms, not a whole number of "
+                      f"{dt * 1e3:g} ms physics steps; rounded to {n} steps = {1.0 / (n * dt):g} Hz", stacklevel=2)
+    if len(rounded) > WARN_EACH:
+        warnings.warn(f"freq_hz: {len(rounded) - WARN_EACH} more frequencies rounded to whole-step periods",
+                      stacklevel=2)
     return steps
 
 
@@ -35,10 +42,13 @@ def delay_steps(delay_s: np.ndarray, dt: float) -> np.ndarray:
     """Delays rounded to whole physics steps; warns once per delay that had to be rounded."""
     delay_s = np.asarray(delay_s, dtype=float)
     steps = _steps(delay_s, dt)
-    for d, n in zip(delay_s.ravel(), steps.ravel()):
-        if not math.isclose(n * dt, d, rel_tol=1e-9, abs_tol=1e-12):
-            warnings.warn(f"delay_ms: {d * 1e3:g} ms is not a whole number of {dt * 1e3:g} ms physics steps; "
-                          f"rounded to {n} steps = {n * dt * 1e3:g} ms", stacklevel=2)
+    rounded = [(d, n) for d, n in zip(delay_s.ravel(), steps.ravel())
+               if not math.isclose(n * dt, d, rel_tol=1e-9, abs_tol=1e-12)]
+    for d, n in rounded[:WARN_EACH]:
+        warnings.warn(f"delay_ms: {d * 1e3:g} ms is not a whole number of {dt * 1e3:g} ms physics steps; "
+                      f"rounded to {n} steps = {n * dt * 1e3:g} ms", stacklevel=2)
+    if len(rounded) > WARN_EACH:
+        warnings.warn(f"delay_ms: {len(rounded) - WARN_EACH} more delays rounded to whole physics steps", stacklevel=2)
     return steps
 
 

@@ -368,7 +368,8 @@ def dry_run_report(config: SweepConfig, *, device: str | None = None, backend: s
         + (f" ({hi - lo - est.n_runs} copy an identical neighbour)" if dedupe else " (--no-dedupe)"),
         f"chunks      {est.n_chunks} x {est.chunk_size} simulations ({refs}{est.padding_rows} padding rows)",
         f"memory      ≈ {est.chunk_size * est.bytes_per_config / len(machine.devices) / 2**20:.0f} MiB per device "
-        f"per chunk ({est.bytes_per_config} B per configuration)",
+        f"per chunk ({est.bytes_per_config} B per configuration); the plan ≈ {est.host_bytes / 2**20:.0f} MiB of "
+        "host memory",
         f"estimate    ≈ {est.simulation_s:.1f} s of simulation at {machine.throughput():.3g} configuration-steps/s "
         "(the leg's rate)" + (" (+ compile ≈ 10 s)" if machine.backend == "mjx" else ""),
     ])

@@ -11,7 +11,7 @@ from ..core.config import SweepConfig
 from ..core.grid import FlatGrid
 from ..robots import Robot, get_robot
 from .backends import describe_devices, pick_devices, resolve_backend, simulator_name
-from .plan import bytes_per_config, make_plan
+from .plan import PLAN_BYTES_PER_CONFIG, bytes_per_config, make_plan, plan_history_len
 
 # Measured configuration-steps per second of the leg (BENCHMARKS.md: 2-core CPU; one H100 in 65 536-row chunks),
 # for estimates only.
@@ -68,8 +68,9 @@ class Estimate:
     n_chunks: int
     chunk_size: int
     padding_rows: int
-    bytes_per_config: int
+    bytes_per_config: int  # device memory per row of a chunk (trajectory, ring buffers, working set)
     simulation_s: float  # estimated seconds of simulation, without compile
+    host_bytes: int = 0  # host memory the plan itself takes (its flat axes, run starts, reference pass)
 
     @property
     def n_simulations(self) -> int:
@@ -86,5 +87,6 @@ def estimate(config: SweepConfig, machine: Machine, *, robot: Robot | str | None
     rows = chunks.n_chunks * chunks.chunk_size
     return Estimate(n_configs=plan.hi - lo, n_runs=plan.n_runs, n_references=plan.n_refs, n_chunks=chunks.n_chunks,
                     chunk_size=chunks.chunk_size, padding_rows=rows - chunks.total_rows,
-                    bytes_per_config=bytes_per_config(config.n_steps, robot),
+                    bytes_per_config=bytes_per_config(config.n_steps, robot, plan_history_len(plan.grid, plan.refs)),
+                    host_bytes=plan.grid.size * PLAN_BYTES_PER_CONFIG,
                     simulation_s=rows * config.n_steps / machine.throughput())

@@ -8,7 +8,7 @@ import dataclasses
 import jax
 import numpy as np
 
-from ..core.config import SweepConfig
+from ..core.config import ConfigError, SweepConfig
 from ..core.grid import FlatGrid, flat_grid, run_starts
 from ..robots import Robot
 
@@ -28,13 +28,37 @@ class ChunkPlan:
         return i * self.chunk_size, min((i + 1) * self.chunk_size, self.total_rows)
 
 
-def bytes_per_config(n_steps: int, robot: Robot) -> int:
-    """Device memory per configuration in a chunk: the kept height trajectory plus XLA's working set (the leg:
-    18.2 KB measured in all at 2000 steps by `mjxsweep bench`, ≈ 10 KB besides the trajectory; 12 KB is a margin)."""
-    return 4 * n_steps + robot.working_set_bytes
+PLAN_BYTES_PER_CONFIG = 400  # host memory the plan takes per configuration of the grid (flat axes, run starts,
+# reference pass; tracemalloc's peak over `estimate`: tests/test_plan.py)
 
 
-def auto_chunk_limit(device: jax.Device, n_steps: int, robot: Robot) -> int:
+def bytes_per_config(n_steps: int, robot: Robot, history_len: int = 0) -> int:
+    """Device memory per configuration in a chunk: the kept height trajectory, the controller's two ring buffers of
+    `history_len` samples, and XLA's working set (the leg: 18.2 KB measured in all at 2000 steps by `mjxsweep bench`,
+    ≈ 10 KB besides the trajectory; 12 KB is a margin)."""
+    itemsize = 8 if jax.config.jax_enable_x64 else 4
+    return 4 * n_steps + 2 * itemsize * history_len + robot.working_set_bytes
+
+
+def check_plan_memory(n_configs: int) -> None:
+    """Refuse, before anything is allocated, a grid whose plan alone would not fit the host's available memory."""
+    need = n_configs * PLAN_BYTES_PER_CONFIG
+    free = available_memory()
+    if free is not None and need > free:
+        raise ConfigError(f"max_configs: planning {n_configs} configurations takes ≈ {need / 2**30:.1f} GiB of host "
+                          f"memory, more than the {free / 2**30:.1f} GiB available; use coarser axes")
+
+
+def available_memory() -> int | None:
+    """MemAvailable of /proc/meminfo in bytes (None where there is no such file)."""
+    try:
+        with open("/proc/meminfo") as fh:
+            return next(int(line.split()[1]) * 1024 for line in fh if line.startswith("MemAvailable:"))
+    except (OSError, StopIteration, ValueError):
+        return None
+
+
+def auto_chunk_limit(device: jax.Device, n_steps: int, robot: Robot, history_len: int = 0) -> int:
     """Largest chunk for this device: on a GPU the robot's fastest chunk or half the free memory over the bytes per
     configuration, whichever is smaller; on a CPU the robot's fixed size that keeps the caches warm."""
     if device.platform == "cpu":
@@ -43,7 +67,7 @@ def auto_chunk_limit(device: jax.Device, n_steps: int, robot: Robot) -> int:
     free = stats.get("bytes_limit", 0) - stats.get("bytes_in_use", 0)
     if free <= 0:
         return 16_384
-    return int(max(256, min(robot.gpu_chunk, 0.5 * free // bytes_per_config(n_steps, robot))))
+    return int(max(256, min(robot.gpu_chunk, 0.5 * free // bytes_per_config(n_steps, robot, history_len))))
 
 
 def chunk_plan(total_rows: int, chunk: int, limit: int, multiple: int = 1) -> ChunkPlan:
@@ -143,6 +167,11 @@ def reference_pass(config: SweepConfig, grid: FlatGrid) -> tuple[FlatGrid | None
                                period_steps=ones, on_steps=ones, options=passive), ref_of
 
 
+def plan_history_len(grid: FlatGrid, refs: FlatGrid | None) -> int:
+    """The ring-buffer length the chunk program is built with (the grid's, or the reference pass's if longer)."""
+    return grid.history_len if refs is None else max(grid.history_len, refs.history_len)
+
+
 def make_plan(config: SweepConfig, robot: Robot, devices: list[jax.Device], grid: FlatGrid | None = None,
               flat_range: tuple[int, int] | None = None, *, dedupe: bool = True) -> SweepPlan:
     """The plan of flat range [lo, hi) (default: all) of `grid` (default: the config's product grid): with
@@ -150,11 +179,13 @@ def make_plan(config: SweepConfig, robot: Robot, devices: list[jax.Device], grid
 
     With several devices the chunk is a multiple of their number and the memory limit applies per device.
     """
-    grid = flat_grid(config) if grid is None else grid
+    if grid is None:
+        check_plan_memory(config.n_configs)
+        grid = flat_grid(config)
     lo, hi = flat_range or (0, grid.size)
     starts = run_starts(grid, lo, hi) if dedupe else np.arange(lo, hi, dtype=np.int64)
     refs, ref_of = reference_pass(config, grid)
-    limit = auto_chunk_limit(devices[0], config.n_steps, robot) * len(devices)
+    limit = auto_chunk_limit(devices[0], config.n_steps, robot, plan_history_len(grid, refs)) * len(devices)
     n_refs = 0 if refs is None else refs.size
     chunks = chunk_plan(len(starts) + n_refs, config.chunk, limit, multiple=len(devices))
     if chunks.chunk_size < n_refs:  # the pre-pass must fit the first chunk

@@ -23,7 +23,7 @@ def write_labelled(fh: h5py.Group, name: str, data, dims: Sequence[str | h5py.Da
     """Dataset `name` of `data` whose dimension i is attached to the scale `dims[i]` (a scale dataset, or the name
     of one in `fh`; fewer scales than dimensions leave the rest bare). `label` also names each dimension after its
     scale; `compress` stores it gzip + shuffle; `attrs` are added after units and description."""
-    opts = {"compression": "gzip", "shuffle": True} if compress else {}
+    opts = {"compression": "gzip", "shuffle": True, "fletcher32": True} if compress else {}  # a flipped bit fails to read
     ds = fh.create_dataset(name, data=data, **opts)
     ds.attrs["units"] = units
     if description is not None:

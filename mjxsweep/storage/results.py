@@ -13,6 +13,7 @@ Finished file layout, the same for every robot (opens with `xarray.open_dataset(
 
 from __future__ import annotations
 
+import contextlib
 import datetime
 import hashlib
 import io
@@ -22,13 +23,14 @@ import platform
 import subprocess
 from importlib import metadata
 from pathlib import Path
+from collections.abc import Iterator
 from typing import Any
 
 import h5py
 import jax
 import numpy as np
 
-from ..core.config import SweepConfig
+from ..core.config import MjxsweepError, SweepConfig
 from ..core.grid import AXIS_UNITS, STORED, axis_values
 from ..core.metrics import METRICS, STATUS_TABLE
 from ..robots import Robot, get_robot, make_config
@@ -152,7 +154,7 @@ def _merge(paths: list[str | Path], out: Path) -> Path:
         kind = describe_file(path)
         if kind != "an mjxsweep shard file":
             raise StorageError(f"merge: {path} is {kind}, not an mjxsweep shard file")
-        with h5py.File(path, "r") as fh:
+        with open_checked(path, "merge") as fh:
             cfg = config_from_json(fh.attrs["config"])
             i, n = map(int, str(fh.attrs["shard"]).split("/"))
             if config is None:
@@ -206,6 +208,7 @@ def write_atomic(path: Path, fill) -> Path:
     buf = io.BytesIO()
     with h5py.File(buf, "w") as fh:
         fill(fh)
+        fh.attrs[DIGEST] = content_digest(fh)  # read back by open_checked: an edited or damaged file is refused
     return write_bytes_atomic(path, buf.getbuffer(),
                               full_disk_hint="; free some space and rerun with --resume (the computed chunks are kept)")
 
@@ -223,7 +226,8 @@ def write_bytes_atomic(path: Path, data, *, field: str = "out", full_disk_hint: 
             os.fsync(out.fileno())
         os.replace(tmp, path)
     except OSError as err:
-        tmp.unlink(missing_ok=True)
+        with contextlib.suppress(OSError):  # also when a file stands where the folder should be
+            tmp.unlink()
         hint = full_disk_hint if err.errno == 28 else ""
         raise StorageError(f"{field}: cannot write {path}: {err.strerror}{hint}") from None
     return path
@@ -328,6 +332,62 @@ def _read_reference(fh) -> dict[str, Any] | None:
     return {"metrics": metrics, "heights": heights.reshape(-1, heights.shape[-1])}
 
 
+DIGEST = "content_sha256"
+_SCALE_ATTRS = {"DIMENSION_LIST", "REFERENCE_LIST", "CLASS", "NAME", DIGEST}  # HDF5's own bookkeeping, and the digest
+
+
+def _value_bytes(v) -> bytes:
+    a = np.asarray(v)
+    if a.dtype.kind == "O":
+        return b"\x00".join(x if isinstance(x, bytes) else str(x).encode() for x in a.ravel())
+    return a.dtype.str.encode() + str(a.shape).encode() + a.tobytes()
+
+
+def content_digest(fh: h5py.File) -> str:
+    """SHA-256 over every dataset's name, type, shape and values and every attribute (HDF5's dimension-scale
+    bookkeeping aside): what a file holds, independent of where HDF5 put it."""
+    h = hashlib.sha256()
+
+    def attrs(name, obj):
+        for k in sorted(obj.attrs):
+            if k not in _SCALE_ATTRS:
+                h.update(f"{name}@{k}".encode() + _value_bytes(obj.attrs[k]))
+
+    attrs("/", fh)
+
+    def visit(name, obj):
+        attrs(name, obj)
+        if isinstance(obj, h5py.Dataset):
+            h.update(name.encode() + _value_bytes(obj[()]))
+
+    fh.visititems(visit)
+    return h.hexdigest()
+
+
+@contextlib.contextmanager
+def open_checked(path: str | Path, field: str = "file") -> Iterator[h5py.File]:
+    """An HDF5 file we wrote, opened for reading with its content digest checked (files without one are older and
+    read as they are); damage or a hand edit is one StorageError naming `field` (see `reading`)."""
+    with reading(path, field), h5py.File(path, "r") as fh:
+        want = fh.attrs.get(DIGEST)
+        if want is not None and content_digest(fh) != (want.decode() if isinstance(want, bytes) else want):
+            raise StorageError(f"{field}: {path} is damaged or was edited (its content does not match its digest)")
+        yield fh
+
+
+@contextlib.contextmanager
+def reading(path: str | Path, field: str = "file") -> Iterator[None]:
+    """Around the reading of an HDF5 file we wrote: a damaged or hand-edited file (flipped bytes, a missing attribute
+    or dataset, a checksum that fails) is one StorageError naming `field`, never a traceback or a partial reading."""
+    try:
+        yield
+    except MjxsweepError:
+        raise
+    except (OSError, RuntimeError, KeyError, ValueError, TypeError, IndexError) as err:
+        reason = (str(err).splitlines() or [""])[0]
+        raise StorageError(f"{field}: {path} is damaged or was edited ({type(err).__name__}: {reason})") from None
+
+
 def read_results(path: str | Path) -> dict[str, Any]:
     """Load a finished file into plain NumPy: axes, metrics (4-D), reference, trajectories, attributes."""
     path = Path(path)
@@ -337,7 +397,7 @@ def read_results(path: str | Path) -> dict[str, Any]:
     if kind != "a finished mjxsweep file":
         hint = "; join shards with `mjxsweep merge`" if "shard" in kind else ""
         raise StorageError(f"file: {path} is {kind}, not a finished mjxsweep sweep{hint}")
-    with h5py.File(path, "r") as fh:
+    with open_checked(path) as fh:
         attrs = {k: (v.decode() if isinstance(v, bytes) else v) for k, v in fh.attrs.items()}
         try:
             dims = [STORED.get(a, a) for a in config_from_json(attrs["config"]).dims]
@@ -346,6 +406,11 @@ def read_results(path: str | Path) -> dict[str, Any]:
         missing = [n for n in [*dims, *REQUIRED] if n not in fh]
         if missing:
             raise StorageError(f"file: {path} lacks the dataset {missing[0]!r}; it is damaged or was edited")
+        shape = tuple(fh[n].shape[0] for n in dims)
+        wrong = [n for n in REQUIRED if fh[n].shape[:len(shape)] != shape]
+        if wrong:
+            raise StorageError(f"file: {path}: the dataset {wrong[0]!r} has shape {fh[wrong[0]].shape}, not the grid's "
+                               f"{shape}; it is damaged or was edited")
         out: dict[str, Any] = {"axes": {n: fh[n][...] for n in dims},
                                "metrics": {n: ds[...] for n, ds in fh.items()
                                            if isinstance(ds, h5py.Dataset) and n not in dims},

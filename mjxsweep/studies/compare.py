@@ -124,6 +124,17 @@ def _rows(path: Path):
     return rows, header
 
 
+def _header(head: list[tuple[int, str, str]], where: str, folder: Path) -> dict[str, Any]:
+    """The `# key = value` lines as values; a key given twice is an error, not the last value."""
+    out: dict[str, Any] = {}
+    for lineno, key, value in head:
+        _check_key(key, f"{where}line {lineno}: ")
+        if key in out:
+            raise ConfigError(f"{where}line {lineno}: {key} is given twice in the header")
+        out[key] = _parse_value(key, value, f"{where}line {lineno}: ", folder)
+    return out
+
+
 def read_measured(path: str | Path) -> tuple[dict[str, Any], np.ndarray, np.ndarray]:
     """Header values, times (s) and hip heights (m) of a measured CSV; errors name the file, line and field."""
     path = Path(path)
@@ -131,10 +142,7 @@ def read_measured(path: str | Path) -> tuple[dict[str, Any], np.ndarray, np.ndar
         raise ConfigError(f"measured: file {str(path)!r} does not exist")
     where = f"measured {path}: "
     rows, head = _rows(path)
-    header: dict[str, Any] = {}
-    for lineno, key, value in head:
-        _check_key(key, f"{where}line {lineno}: ")
-        header[key] = _parse_value(key, value, f"{where}line {lineno}: ", path.parent)
+    header = _header(head, where, path.parent)
     if not rows:
         raise ConfigError(f"{where}no header row; the columns must include time_s,hip_height_m")
     lineno, names = rows[0]
@@ -142,6 +150,8 @@ def read_measured(path: str | Path) -> tuple[dict[str, Any], np.ndarray, np.ndar
     if missing:
         raise ConfigError(f"{where}line {lineno}: column {', '.join(missing)} missing; the columns must include "
                           f"time_s,hip_height_m (got {','.join(names)})")
+    if len(set(names)) != len(names):
+        raise ConfigError(f"{where}line {lineno}: a column is named twice ({','.join(names)})")
     it, ih = names.index("time_s"), names.index("hip_height_m")
     samples = []
     for lineno, cells in rows[1:]:
@@ -169,11 +179,12 @@ def _is_manifest_csv(path: Path) -> bool:
 def _read_csv_manifest(path: Path) -> tuple[list[tuple[Path, dict, str]], dict[str, Any]]:
     rows, head = _rows(path)
     where = f"manifest {path}: "
-    settings = {}
-    for lineno, key, value in head:
-        _check_key(key, f"{where}line {lineno}: ")
-        settings[key] = _parse_value(key, value, f"{where}line {lineno}: ", path.parent)
+    settings = _header(head, where, path.parent)
+    if not rows:
+        raise ConfigError(f"{where}no header row; a manifest needs the columns file,{','.join(CONFIG_KEYS)}")
     lineno, names = rows[0]
+    if len(set(names)) != len(names):
+        raise ConfigError(f"{where}line {lineno}: a column is named twice ({','.join(names)})")
     missing = [c for c in ("file", *CONFIG_KEYS) if c not in names]
     if missing:
         raise ConfigError(f"{where}line {lineno}: column {', '.join(missing)} missing; a manifest needs the columns "
@@ -483,6 +494,9 @@ def run_compare(source: str | Path, overrides: dict[str, Any] | None = None, *, 
     notebook a rerun overwrites), and never when it is one of the measured inputs."""
     if align and offset_s is not None:
         raise ConfigError("offset: give --offset S or --align (search the shift), not both")
+    if offset_s is not None and not (isinstance(offset_s, (int, float)) and math.isfinite(offset_s)
+                                     and abs(offset_s) <= 10.0):
+        raise ConfigError(f"offset: {offset_s!r} s is out of range; allowed: a finite shift, -10 <= offset <= 10 s")
     src = Path(source)
     inputs = [src, *(src.glob("*") if src.is_dir() else [])]
     outs = [(path, field) for path, field in ((plot_path, "plot"), (json_path, "json"), (csv_path, "csv")) if path]

@@ -64,8 +64,14 @@ def _claim_details(viable: np.ndarray, cfg: SweepConfig) -> dict[str, Any]:
     early = delay <= 60 + 1e-9
     ok = viable[:, early].reshape(lam.size, -1).all(axis=1) if early.any() else np.zeros(lam.size, bool)
     plain = lambda v: None if np.isnan(v) else float(v)
-    return {**claims, "active_fails_from_ms": plain(lowest_from_which_all(delay, fails)),  # and every longer delay
-            "lam_lands_to_60ms": plain(lowest_from_which_all(lam, ok))}
+    out = {**claims, "active_fails_from_ms": plain(lowest_from_which_all(delay, fails)),  # and every longer delay
+           "lam_lands_to_60ms": plain(lowest_from_which_all(lam, ok))}
+    # a claim whose cells the grid lacks is not judged ("not on this grid"), rather than holding or failing
+    if not ((lam <= 1e-9).any() and (delay >= 30 - 1e-9).any()):
+        out["active_fails_from_30ms"] = None
+    if not ((lam >= 0.7 - 1e-9).any() and (delay >= 60 - 1e-9).any()):
+        out["hybrid_lands_to_60ms"] = out["lam_lands_to_60ms"] = None
+    return out
 
 
 def check_sensitivity(config: SweepConfig) -> None:
@@ -94,17 +100,19 @@ def run_sensitivity(config: SweepConfig, alts: list[Alternative] | None = None, 
 
 
 def format_table(result: dict[str, Any]) -> str:
-    """Markdown: per alternative, changed cells and the claims (the README's table)."""
+    """Markdown: per alternative, changed cells and the claims (docs/results.md's table)."""
     n = result["rows"][0]["viable"].size
     lines = ["| reading | viable | cells changed (now viable / now failed) | λ = 0 fails at 1 kHz from | "
              "claim 1: λ = 0 fails from 30 ms | smallest λ landing to 60 ms | claim 2: λ ≥ 0.7 lands to 60 ms |",
              "| --- | --- | --- | --- | --- | --- | --- |"]
     fmt = lambda v, unit="": "never" if v is None else f"{v:g}{unit}"
+    claim = lambda v: "not on this grid" if v is None else "holds" if v else "fails"
     for r in result["rows"]:
         lines.append(f"| {r['name']} | {r['viable_share']:.1%} | {r['changed']} of {n} ({r['now_viable']} / "
                      f"{r['now_failed']}) | {fmt(r['active_fails_from_ms'], ' ms')} | "
-                     f"{'holds' if r['active_fails_from_30ms'] else 'fails'} | {fmt(r['lam_lands_to_60ms'])} | "
-                     f"{'holds' if r['hybrid_lands_to_60ms'] else 'fails'} |")
+                     f"{claim(r['active_fails_from_30ms'])} | "
+                     f"{'not on this grid' if r['hybrid_lands_to_60ms'] is None else fmt(r['lam_lands_to_60ms'])} | "
+                     f"{claim(r['hybrid_lands_to_60ms'])} |")
     return "\n".join(lines)
 
 
