@@ -95,3 +95,29 @@ def test_a_damaged_partial_meta_is_one_storage_error(tmp_path, meta):
         ChunkStore(out, cfg, resume=True, force=False, backend="native", robot=get_robot("leg"))
     assert "\n" not in str(err.value) and str(err.value).startswith("resume: ")
     assert (partial_dir(out) / META).read_text() == meta  # untouched
+
+
+def test_a_batch_job_resumes_only_a_partial_folder_its_own_kind_made(tmp_path):
+    from mjxsweep.storage.chunkstore import batch_job
+
+    out = tmp_path / "b.h5"
+    with pytest.raises(RuntimeError):  # an interrupted boundary search keeps its folder
+        with batch_job(out, resume=False, force=False, what="boundary search") as store:
+            store.put("round-1", "0" * 16, {"x": np.arange(3)})
+            raise RuntimeError("killed")
+    kept = sorted(p.name for p in partial_dir(out).iterdir())
+    with pytest.raises(StorageError, match="holds the partial results of boundary search, not of this identification"):
+        with batch_job(out, resume=True, force=False, what="identification"):
+            pass
+    sweep = tmp_path / "s.h5"
+    partial_dir(sweep).mkdir()
+    (partial_dir(sweep) / META).write_text("{}")
+    (partial_dir(sweep) / "chunk-0-8.0123456789abcdef.npz").write_bytes(b"a sweep's chunk")
+    with pytest.raises(StorageError, match="holds the partial results of a sweep"):
+        with batch_job(sweep, resume=True, force=False, what="boundary search"):
+            pass
+    assert sorted(p.name for p in partial_dir(out).iterdir()) == kept
+    assert (partial_dir(sweep) / "chunk-0-8.0123456789abcdef.npz").read_bytes() == b"a sweep's chunk"
+    with batch_job(out, resume=True, force=False, what="boundary search") as store:
+        assert store.get("round-1", "0" * 16)["x"].tolist() == [0, 1, 2]
+    assert not partial_dir(out).exists()

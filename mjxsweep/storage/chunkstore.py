@@ -39,6 +39,7 @@ from .lock import OutputLock, StorageError
 from .results import check_writable, config_digest, now, versions, write_results, write_shard_file
 
 META = "meta.json"
+JOB = "job.json"  # which kind of batch job (identify, boundary search, scaling) made a partial folder
 CHUNK = re.compile(r"^chunk-(\d+)-(\d+)\.([0-9a-f]{16})\.npz$")
 REFERENCE = re.compile(r"^reference\.([0-9a-f]{16})\.npz$")
 MATCHED = ("config_digest", "shard", "robot", "model_sha256", "backend", "versions")  # what a resume must agree with
@@ -309,7 +310,20 @@ def batch_job(out: Path, *, resume: bool, force: bool, what: str) -> Iterator[Ba
             shutil.rmtree(folder) if folder.is_dir() else folder.unlink()
         elif resume and not folder.is_dir():
             raise StorageError(f"resume: no partial results {folder} to resume from")
-        folder.mkdir(exist_ok=True)
+        owner = {"format": "mjxsweep.batches/1", "job": what}
+        if folder.is_dir():  # resumed: only a folder this kind of job made (its batches are keyed by content)
+            try:
+                theirs = json.loads((folder / JOB).read_text())
+            except (OSError, ValueError):
+                theirs = None
+            if theirs != owner:
+                made = theirs.get("job") if isinstance(theirs, dict) else ("a sweep" if (folder / META).exists()
+                                                                            else "an older mjxsweep or another program")
+                raise StorageError(f"resume: {folder} holds the partial results of {made}, not of this {what}; "
+                                   "resume it with the command that made it, or pass --force to start over")
+        else:
+            folder.mkdir()
+            atomic_write(folder, JOB, json.dumps(owner).encode())
         yield BatchStore(folder)
         shutil.rmtree(folder)
     finally:
