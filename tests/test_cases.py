@@ -176,6 +176,7 @@ def test_rendering_without_a_gl_backend_is_skipped_not_fatal(monkeypatch):
     assert "\n" not in note
 
 
+@pytest.mark.slow
 def test_two_quadruped_runs_on_one_output_the_second_is_refused(tmp_path):
     """One writer per output: the second real process is refused while the first holds OUT.lock, and the first
     finishes its file."""

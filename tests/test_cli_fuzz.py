@@ -4,7 +4,7 @@ exit 2 with one line; none prints a traceback or changes a file that existed bef
 is covered without editing this file; a new positional needs a valid value in POSITIONAL (the test says so).
 
 Subcommands with --dry-run run with it (they validate everything and simulate nothing); the others are cheap on
-the tiny inputs given here. The default tier draws two hostile values per flag (rotating, so that every value
+the tiny inputs given here. The default tier draws one hostile value per flag (rotating, so that every value
 meets every subcommand); `-m slow` runs all of them.
 """
 
@@ -45,7 +45,7 @@ def _cases(every: bool) -> list[tuple[str, list[str]]]:
             if a.option_strings and a.nargs == 0:  # a switch: alone, beside the valid base
                 out.append((f"{name} {a.option_strings[-1]}", base + [a.option_strings[-1]] + dry))
                 continue
-            picks = range(len(HOSTILE)) if every else ((j + len(name)) % len(HOSTILE), (3 * j + 7) % len(HOSTILE))
+            picks = range(len(HOSTILE)) if every else ((j + len(name)) % len(HOSTILE),)
             for i in dict.fromkeys(picks):
                 v = HOSTILE[i]
                 if a.option_strings:

@@ -160,7 +160,7 @@ def assert_same_file(a_path, b_path):
         np.testing.assert_array_equal(a["trajectories/hip_height_m"][...], b["trajectories/hip_height_m"][...])
 
 
-@pytest.mark.parametrize("robot", ["leg", pytest.param("quadruped", marks=pytest.mark.slow)])  # one pipeline: the leg
+@pytest.mark.parametrize("robot", [pytest.param(r, marks=pytest.mark.slow) for r in ("leg", "quadruped")])  # default: kill tests in test_crash_safety.py
 def test_resume_after_a_kill_gives_an_identical_file(robot, tmp_path):
     grid = TINY if robot == "leg" else ["--model", "quadruped", "--lam", "0,1", "--delay-ms", "0,20", "--freq-hz",
                                         "100,1000", "--duty", "1", "--duration", "0.6"]
@@ -196,7 +196,7 @@ def test_dry_run_prints_plan_and_estimate(capsys):
     assert "1075650 configurations" in out and "chunks" in out and "estimate" in out and "MiB" in out
 
 
-@pytest.mark.parametrize("given,expected", [(None, "false"), ("true", "true")])
+@pytest.mark.parametrize("given,expected", [(None, "false"), pytest.param("true", "true", marks=pytest.mark.slow)])
 def test_cli_turns_gpu_preallocation_off_unless_set(given, expected):
     # Preallocation took 0.9 s of every GPU rerun (BENCHMARKS.md); a user's own setting is kept.
     env = {k: v for k, v in os.environ.items() if k != "XLA_PYTHON_CLIENT_PREALLOCATE"}

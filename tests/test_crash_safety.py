@@ -146,6 +146,7 @@ def test_a_second_sweep_on_the_same_output_is_refused_at_once(reference_file, tm
     same_results(reference_file, out)
 
 
+@pytest.mark.slow
 def test_a_partial_is_never_dropped_without_resume_or_force(tmp_path):
     out = tmp_path / "x.h5"
     proc = start(*GRID, "--out", str(out))
@@ -203,6 +204,17 @@ def test_a_full_disk_is_one_line_and_a_resume_finishes(reference_file, small_dis
     filler.unlink()
     finish(out)
     same_results(reference_file, out)
+
+
+def test_a_full_disk_while_drawing_figures_is_one_line(reference_file, small_disk):
+    """`plot` into a full disk: one line naming the figure, exit 2, no half-written PNG or .tmp left."""
+    free = os.statvfs(small_disk).f_bavail * os.statvfs(small_disk).f_frsize
+    (small_disk / "filler").write_bytes(b"\0" * (free - 8 * 1024))
+    figures = small_disk / "figures"
+    drawn = cli("plot", str(reference_file), "--out-dir", str(figures), "--no-overlay", check=False)
+    assert drawn.returncode == 2 and drawn.stderr.count("\n") == 1, drawn.stderr
+    assert drawn.stderr.startswith("mjxsweep: error: figure: cannot write") and "No space left" in drawn.stderr
+    assert not [p for p in small_disk.rglob("*.tmp")] and all(p.stat().st_size > 0 for p in figures.glob("*.png"))
 
 
 @pytest.mark.parametrize("after_s", [pytest.param(0.5, marks=SLOW), 1.5, pytest.param(3.0, marks=SLOW)])

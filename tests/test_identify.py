@@ -134,6 +134,9 @@ def test_identification_file_and_leg_check(planted):
     ({"drop_3_6_m": "[0.01]"}, "drop_height_m: 0.01 is out of range"),
     ({"colour": "1"}, "identify: colour: unknown key"),
     ({"max_leg_models": "-1"}, "max_leg_models: -1 is out of range"),
+    ({"criteria": "[]"}, "criteria: give a list of at least one"),
+    ({"models": "[]"}, "models: give a list of at least one MJCF path"),
+    ({"drop_3_6_m": "[]"}, "drop_3_6_m: give at least one value"),
 ])
 def test_bad_spec_is_one_clear_error(tmp_path, body, match):
     with pytest.raises(ConfigError, match=match):

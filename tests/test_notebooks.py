@@ -38,7 +38,8 @@ def test_paired_notebook_is_in_sync(script):
     assert code_cells_ipynb(pair) == code_cells_py(script), f"{pair.name} is stale: run `jupytext --sync {script.name}`"
 
 
-@pytest.mark.parametrize("script", NOTEBOOKS, ids=lambda p: p.stem)
+@pytest.mark.parametrize("script", [s if s.stem.startswith("02") else pytest.param(s, marks=pytest.mark.slow)
+                                    for s in NOTEBOOKS], ids=lambda p: p.stem)  # default: the xarray one
 def test_notebook_runs_on_a_tiny_grid(script, tmp_path):
     env = {**os.environ, "MJXSWEEP_NOTEBOOK_TINY": "1", "MPLBACKEND": "Agg"}
     proc = subprocess.run([sys.executable, str(script)], cwd=tmp_path, env=env, capture_output=True, text=True,

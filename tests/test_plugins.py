@@ -60,6 +60,7 @@ def plugin_python(tmp_path_factory):
     return python, root
 
 
+@pytest.mark.slow
 def test_a_robot_of_another_package_is_found_by_the_api_and_the_cli(plugin_python):
     python, root = plugin_python
     env = {**os.environ, "JAX_PLATFORMS": "cpu"}

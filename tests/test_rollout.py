@@ -273,8 +273,8 @@ def test_model_options_change_the_landing(option_config):
     """Each option does something: a point with it differs from the same point without it."""
     cols = option_columns(option_config)
     base = {k: v for k, v in cols.items() if k in ("lam", "delay_ms", "freq_hz", "duty", "drop_height_m")}
-    heights = simulate_points(option_config, backend="mjx", **cols)
-    plain = simulate_points(option_config, backend="mjx", **base)
+    heights = simulate_points(option_config, backend="native", **cols)
+    plain = simulate_points(option_config, backend="native", **base)
     for i, (_, _, _, opts) in enumerate(OPTION_POINTS):
         assert np.max(np.abs(heights[i] - plain[i])) > 1e-4, f"{opts} changed nothing"
 

@@ -106,6 +106,7 @@ def test_pybullet_baseline_is_the_same_landing():
     assert abs(pb[-1] - mj[-1]) < 5e-3 and pb.min() > 0.28
 
 
+@pytest.mark.slow
 def test_bench_runs_a_batch_in_chunks():
     import jax
 

@@ -125,11 +125,17 @@ def load_spec(path: str | os.PathLike | None = None, *, duration_s: float | None
     raw_opts = check_table(data.get("options", {}), "options: ", tuple(MODEL_AXES))
     options = {k: (_numbers(f"options: {k}", raw_opts[k], allow_nan=True) if k in raw_opts
                    else (getattr(base, k) or (math.nan,))) for k in MODEL_AXES}
-    criteria = tuple(data.get("criteria", ["quadruped"]))
+    criteria = data.get("criteria", ["quadruped"])
+    if not isinstance(criteria, list) or not criteria:
+        raise ConfigError(f"criteria: give a list of at least one of {', '.join(CRITERIA)}, got {criteria!r}")
+    criteria = tuple(criteria)
     for c in criteria:
         if c not in CRITERIA:
             raise ConfigError(f"criteria: {c!r} is not one of {', '.join(CRITERIA)}")
     models = []
+    if not isinstance(data.get("models", [""]), list) or not data.get("models", [""]):
+        raise ConfigError(f"models: give a list of at least one MJCF path (\"\" is the shipped model), got "
+                          f"{data.get('models')!r}")
     for m in data.get("models", [""]):
         if not isinstance(m, str):
             raise ConfigError(f"models: expected MJCF paths (strings), got {m!r}")
