@@ -24,6 +24,13 @@ def small_config():
 
 @pytest.fixture(scope="session")
 def small_sweep(small_config):
+    """The small grid on MuJoCo C (the default tier's MJX check is test_rollout.py: trajectories against MuJoCo C)."""
+    return run_sweep(small_config, backend="native", progress=False)
+
+
+@pytest.fixture(scope="session")
+def small_sweep_mjx(small_config):
+    """The same grid on MJX (the slow tier: one more MJX compile)."""
     return run_sweep(small_config, backend="mjx", progress=False)
 
 

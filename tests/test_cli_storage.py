@@ -145,10 +145,10 @@ def test_file_layout_and_xarray(cli_run):
         assert fh["reference"].attrs["final_height_m"] > 0.3
 
 
-def test_plot_command_redraws(cli_run, tmp_path):
+def test_plot_command_redraws(cli_run, tmp_path, capsys):
     out, _ = cli_run
-    proc = run_cli("plot", str(out), "--out-dir", str(tmp_path))
-    assert len(list(tmp_path.glob("*.png"))) == 3, proc.stdout
+    assert main(["plot", str(out), "--out-dir", str(tmp_path)]) == 0
+    assert len(list(tmp_path.glob("*.png"))) == 3, capsys.readouterr().out
 
 
 def assert_same_file(a_path, b_path):

@@ -111,6 +111,7 @@ def test_sigkill_right_at_a_write_loses_at_most_that_chunk(reference_file, tmp_p
     same_results(reference_file, out)
 
 
+@SLOW  # the default tier's check of a damaged chunk: tests/test_storage.py
 def test_a_damaged_chunk_is_found_and_computed_again(reference_file, tmp_path):
     out = tmp_path / "x.h5"
     proc = start(*GRID, "--out", str(out))

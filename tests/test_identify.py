@@ -143,14 +143,15 @@ def test_bad_spec_is_one_clear_error(tmp_path, body, match):
         load_spec(write_spec(tmp_path, [True] * len(CASES), **body))
 
 
-def test_bad_option_value_names_the_option(tmp_path):
+def test_bad_option_value_names_the_option(tmp_path, capsys):
     path = write_spec(tmp_path, [True] * len(CASES))
     path.write_text(path.read_text().replace("knee_damping_nms = [0.0, 0.05, 0.15]", "knee_damping_nms = [-1.0]"))
     with pytest.raises(ConfigError, match="knee_damping_nms: -1.0 is out of range"):
         load_spec(path)
-    proc = subprocess.run([sys.executable, "-m", "mjxsweep", "identify", "--spec", str(path), "--out",
-                           str(tmp_path / "x.h5")], capture_output=True, text=True, timeout=120)
-    assert proc.returncode == 2 and "knee_damping_nms: -1.0 is out of range" in proc.stderr
+    from mjxsweep.cli.commands import main
+
+    assert main(["identify", "--spec", str(path), "--out", str(tmp_path / "x.h5")]) == 2
+    assert "knee_damping_nms: -1.0 is out of range" in capsys.readouterr().err
     assert not (tmp_path / "x.h5").exists()
 
 

@@ -17,20 +17,21 @@ from mjxsweep.engine import run_sweep, sweep_to_file
 TINY = {"lam": [0.0, 0.5, 1.0], "delay_ms": [0.0, 40.0], "freq_hz": [100.0, 1000.0], "duty": [1.0], "duration_s": 0.8}
 
 
-def test_native_backend_agrees_with_mjx(small_config, small_sweep):
-    native = run_sweep(small_config, backend="native", progress=False)
-    np.testing.assert_array_equal(native.metrics["viable"], small_sweep.metrics["viable"])
-    np.testing.assert_array_equal(native.metrics["status"], small_sweep.metrics["status"])
-    dh = np.abs(native.metrics["final_height_m"] - small_sweep.metrics["final_height_m"])
+@pytest.mark.slow  # MJX against MuJoCo C in the default tier: test_rollout.py (one MJX compile)
+def test_native_backend_agrees_with_mjx(small_sweep, small_sweep_mjx):
+    native = small_sweep
+    np.testing.assert_array_equal(native.metrics["viable"], small_sweep_mjx.metrics["viable"])
+    np.testing.assert_array_equal(native.metrics["status"], small_sweep_mjx.metrics["status"])
+    dh = np.abs(native.metrics["final_height_m"] - small_sweep_mjx.metrics["final_height_m"])
     assert dh.max() < 1e-4, f"final height differs by {dh.max() * 1e3:.3f} mm"
-    a, b = native.metrics["settling_time_s"], small_sweep.metrics["settling_time_s"]
+    a, b = native.metrics["settling_time_s"], small_sweep_mjx.metrics["settling_time_s"]
     np.testing.assert_array_equal(np.isinf(a), np.isinf(b))
     finite = np.isfinite(a)
     ds = np.abs(a[finite] - b[finite])
     # the settling time jumps where a peak grazes the band edge: float32 vs float64 may land a few steps apart
     assert np.mean(ds <= 1.5e-3) >= 0.9 and ds.max() <= 0.01, ds
-    np.testing.assert_allclose(native.metrics["peak_grf_n"], small_sweep.metrics["peak_grf_n"], rtol=0.02)
-    np.testing.assert_allclose(native.metrics["motor_energy_j"], small_sweep.metrics["motor_energy_j"], rtol=0.01,
+    np.testing.assert_allclose(native.metrics["peak_grf_n"], small_sweep_mjx.metrics["peak_grf_n"], rtol=0.02)
+    np.testing.assert_allclose(native.metrics["motor_energy_j"], small_sweep_mjx.metrics["motor_energy_j"], rtol=0.01,
                                atol=1e-3)
 
 

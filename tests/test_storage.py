@@ -121,3 +121,28 @@ def test_a_batch_job_resumes_only_a_partial_folder_its_own_kind_made(tmp_path):
     with batch_job(out, resume=True, force=False, what="boundary search") as store:
         assert store.get("round-1", "0" * 16)["x"].tolist() == [0, 1, 2]
     assert not partial_dir(out).exists()
+
+
+def test_a_damaged_chunk_is_set_aside_and_counted_as_not_done(tmp_path):
+    """A chunk whose bytes no longer match the hash in its name is renamed *.damaged, its rows not done (the sweep
+    computes them again; end to end, after a real kill: test_crash_safety.py, slow tier)."""
+    cfg = make_config({"lam": [0.0, 0.5, 1.0], "delay_ms": [0.0, 20.0], "freq_hz": [1000.0], "duty": [1.0]})
+    out = tmp_path / "x.h5"
+    store = ChunkStore(out, cfg, resume=False, force=False, backend="native", robot=get_robot("leg"))
+    try:
+        store.write_chunk(0, 3, {"final_height_m": np.full(3, 0.3, np.float32)}, {})
+        store.write_chunk(3, 6, {"final_height_m": np.full(3, 0.31, np.float32)}, {})
+    finally:
+        store.close()
+    first = sorted(partial_dir(out).glob("chunk-*.npz"))[0]
+    data = bytearray(first.read_bytes())
+    data[len(data) // 2] ^= 0xFF
+    first.write_bytes(bytes(data))
+    store = ChunkStore(out, cfg, resume=True, force=False, backend="native", robot=get_robot("leg"))
+    try:
+        assert store.done.tolist() == [False] * 3 + [True] * 3
+        assert store.damaged == 1 and first.with_name(first.name + ".damaged").is_file()
+        metrics, _ = store.read_all()
+        assert metrics["final_height_m"][3:].tolist() == pytest.approx([0.31] * 3)
+    finally:
+        store.close()

@@ -75,6 +75,7 @@ def test_same_size_grid_does_not_recompile(small_config, monkeypatch):
     assert res.metrics["viable"].shape == (36,)
 
 
+@pytest.mark.slow  # the MJX compile; the same check on MuJoCo C runs by default (below)
 def test_diverging_configuration_is_frozen_and_isolated():
     import mujoco
 
@@ -96,9 +97,30 @@ def test_diverging_configuration_is_frozen_and_isolated():
         assert int(bad.acc.diverged_step[i]) == -1
 
 
-def test_same_inputs_same_outputs(small_sweep, small_config):
-    again = run_sweep(small_config, backend="mjx", progress=False)
-    for k, v in small_sweep.metrics.items():
+def test_a_diverging_configuration_on_mujoco_c_is_frozen_and_isolated():
+    """The same poisoned row on the native backend: flagged, finite, its neighbours untouched."""
+    from mjxsweep.engine.native import NativeBackend
+
+    config = make_config({"duration_s": 0.3})
+    sim = prepare(config, get_robot("leg"), history_len=128, native=True)
+    grid = points(config, lam=[0.5, 0.2, 0.8], delay_ms=[2, 3, 0], freq_hz=[1000, 500, 250], duty=[1, 0.5, 0.5],
+                  drop_height_m=0.425, k_total=config.k_total[0])
+    base = run_params(config, grid)
+    poisoned = base._replace(k_passive=base.k_passive.at[1].set(jnp.nan))
+    backend = NativeBackend(sim.mj_model, sim.qpos0, sim.spec)
+    clean, bad = backend(base, grid), backend(poisoned, grid)
+    assert int(bad.acc.diverged_step[1]) >= 0 and int(clean.acc.diverged_step[1]) == -1
+    assert np.all(np.isfinite(bad.heights))
+    for i in (0, 2):
+        np.testing.assert_array_equal(bad.heights[i], clean.heights[i])
+        assert int(bad.acc.diverged_step[i]) == -1
+
+
+@pytest.mark.parametrize("backend", ["native", pytest.param("mjx", marks=pytest.mark.slow)])
+def test_same_inputs_same_outputs(small_sweep, small_config, backend, request):
+    first = small_sweep if backend == "native" else request.getfixturevalue("small_sweep_mjx")
+    again = run_sweep(small_config, backend=backend, progress=False)
+    for k, v in first.metrics.items():
         np.testing.assert_array_equal(v, again.metrics[k], err_msg=k)
 
 

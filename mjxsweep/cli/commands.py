@@ -17,7 +17,7 @@ import jax
 import numpy as np
 
 from ..analysis import pendulum as an
-from ..analysis.report import run_analysis, scalar_report
+from ..analysis.report import PAPER_DELAY_S, PAPER_DUTY, PAPER_FREQ_HZ, PAPER_LAM, run_analysis, scalar_report
 from ..engine.bench import check_bench, format_table, run_bench
 from ..studies import scaling as sc
 from ..studies.sensitivity import alternatives, check_sensitivity, format_table as format_sensitivity, \
@@ -390,6 +390,10 @@ def _analyze(args: argparse.Namespace) -> int:
             for k in ("lam", "delay_ms", "freq_hz", "duty")}
     out = Path(args.out_dir) / "analysis.h5"
     check_writable(out, force=args.force, field="out_dir")
+    if args.dry_run:
+        cells = np.prod([len(v if v is not None else paper) for v, paper in zip(axes.values(), PAPER_AXES)])
+        print(f"analyze     {cells} cells (λ × delay × rate × duty) into {out} and four figures beside it")
+        return 0
     with OutputLock(out):  # one writer for analysis.h5 and its figures; checked again under the lock
         check_writable(out, force=args.force, field="out_dir")
         rep = run_analysis(args.out_dir, params, lam=axes["lam"],
@@ -468,6 +472,7 @@ class _Help(argparse.ArgumentDefaultsHelpFormatter):
         return super()._get_help_string(action)
 
 
+PAPER_AXES = (PAPER_LAM, PAPER_DELAY_S, PAPER_FREQ_HZ, PAPER_DUTY)  # analyze's default grid
 AT_DEFAULTS = {"lam": 0.0, "delay_ms": 20.0, "freq_hz": 1000.0, "duty": 1.0}  # analyze --point
 
 
@@ -600,7 +605,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-plot", action="store_true", help="draw no figure")
     p.add_argument("--csv", metavar="PATH", help="also write the table as CSV")
     p.set_defaults(func=cmd_compare)
-    p = add("analyze", "reduced-order pendulum: Padé poles, exact critical delay, sampled-data map", "force", "json")
+    p = add("analyze", "reduced-order pendulum: Padé poles, exact critical delay, sampled-data map", "force", "json",
+            "dry_run")
     p.add_argument("--out-dir", default="outputs", help="where analysis.h5 and the figures go")
     p.add_argument("--inertia", type=float, help="I in kg m^2 (default: point mass m l^2 with the paper's m = 0.5 kg)")
     p.add_argument("--length", type=float, default=0.16, help="l in m, for the default I and mgl")

@@ -118,7 +118,10 @@ class NativeBackend:
                 pool.rollout(models, self.datas, state, force, control_spec=mujoco.mjtState.mjSTATE_QFRC_APPLIED,
                              nstep=1, skip_checks=True, state=out, sensordata=sens, chunk_size=ROLLOUT_CHUNK)
                 new = out[:, 0, :]
-                ok = np.isfinite(new).all(axis=1) & (np.abs(qvel(new)) < MAX_SPEED).all(axis=1)
+                # a non-finite torque is a divergence even when MuJoCo C, finding a bad acceleration, resets the row's
+                # state to the model's initial one (finite, and so not caught by the state check alone)
+                ok = (np.isfinite(force[:, 0, :]).all(axis=1) & np.isfinite(new).all(axis=1)
+                      & (np.abs(qvel(new)) < MAX_SPEED).all(axis=1))
                 live &= ok
                 state[live] = new[live]  # a diverged run stays frozen at its last finite state
                 grf = np.where(live, sens[:, 0, :].sum(axis=1), 0.0)
