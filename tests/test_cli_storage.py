@@ -176,8 +176,13 @@ def test_resume_after_a_kill_gives_an_identical_file(robot, tmp_path):
 
 
 def test_resume_refuses_other_config(tmp_path, capsys):
+    from mjxsweep.cli.commands import _config_from_args, build_parser
+    from mjxsweep.robots import get_robot
+    from mjxsweep.storage.chunkstore import ChunkStore
+
     out = tmp_path / "leg.h5"
-    kill_after_first_chunk("sweep", *TINY, "--out", str(out), "--chunk", "2", "--no-plots")
+    config = _config_from_args(build_parser().parse_args(["sweep", *TINY]))  # the partial of `sweep TINY`
+    ChunkStore(out, config, resume=False, force=False, backend="native", robot=get_robot("leg")).close()
     other = [*TINY[:-1], "0.9"]  # another duration: another grid's results
     assert main(["sweep", *other, "--out", str(out), "--resume"]) == 2
     assert "was made with another config" in capsys.readouterr().err
@@ -196,13 +201,11 @@ def test_dry_run_prints_plan_and_estimate(capsys):
     assert "1075650 configurations" in out and "chunks" in out and "estimate" in out and "MiB" in out
 
 
-@pytest.mark.parametrize("given,expected", [(None, "false"), pytest.param("true", "true", marks=pytest.mark.slow)])
-def test_cli_turns_gpu_preallocation_off_unless_set(given, expected):
+@pytest.mark.parametrize("given,expected", [(None, "false"), ("true", "true")])
+def test_cli_turns_gpu_preallocation_off_unless_set(given, expected, monkeypatch):
     # Preallocation took 0.9 s of every GPU rerun (BENCHMARKS.md); a user's own setting is kept.
-    env = {k: v for k, v in os.environ.items() if k != "XLA_PYTHON_CLIENT_PREALLOCATE"}
+    monkeypatch.delenv("XLA_PYTHON_CLIENT_PREALLOCATE", raising=False)
     if given is not None:
-        env["XLA_PYTHON_CLIENT_PREALLOCATE"] = given
-    code = ("import os; from mjxsweep.cli.commands import _setup_jax; _setup_jax(None); "
-            "print(os.environ['XLA_PYTHON_CLIENT_PREALLOCATE'])")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=120, check=True)
-    assert out.stdout.strip().splitlines()[-1] == expected
+        monkeypatch.setenv("XLA_PYTHON_CLIENT_PREALLOCATE", given)
+    assert main(["sweep", "--lam", "1", "--delay-ms", "0", "--freq-hz", "1000", "--duty", "1", "--dry-run"]) == 0
+    assert os.environ["XLA_PYTHON_CLIENT_PREALLOCATE"] == expected

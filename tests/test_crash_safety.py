@@ -207,14 +207,16 @@ def test_a_full_disk_is_one_line_and_a_resume_finishes(reference_file, small_dis
     same_results(reference_file, out)
 
 
-def test_a_full_disk_while_drawing_figures_is_one_line(reference_file, small_disk):
+def test_a_full_disk_while_drawing_figures_is_one_line(reference_file, small_disk, capsys):
     """`plot` into a full disk: one line naming the figure, exit 2, no half-written PNG or .tmp left."""
+    from mjxsweep.cli.commands import main
+
     free = os.statvfs(small_disk).f_bavail * os.statvfs(small_disk).f_frsize
     (small_disk / "filler").write_bytes(b"\0" * (free - 8 * 1024))
     figures = small_disk / "figures"
-    drawn = cli("plot", str(reference_file), "--out-dir", str(figures), "--no-overlay", check=False)
-    assert drawn.returncode == 2 and drawn.stderr.count("\n") == 1, drawn.stderr
-    assert drawn.stderr.startswith("mjxsweep: error: figure: cannot write") and "No space left" in drawn.stderr
+    assert main(["plot", str(reference_file), "--out-dir", str(figures), "--no-overlay"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith("mjxsweep: error: figure: cannot write") and "No space left" in err
     assert not [p for p in small_disk.rglob("*.tmp")] and all(p.stat().st_size > 0 for p in figures.glob("*.png"))
 
 

@@ -26,7 +26,6 @@ import math
 import numpy as np
 import scipy.linalg
 import scipy.optimize
-import scipy.signal
 
 from ..core.config import ConfigError
 
@@ -510,6 +509,8 @@ def step_response(inertia, damping, k_passive, k_active, mgl, delay_s, t_end=1.0
     num = np.polyadd(k_active * pnum, k0 * pden)
     den = _characteristic(inertia, damping, k_passive, k_active, mgl, delay_s, order)
     t = dt * np.arange(int(math.ceil(t_end / dt - 1e-9)) + 1)
+    import scipy.signal  # here: importing it takes 0.7 s of every command's start, and only this needs it
+
     _, theta, _ = scipy.signal.lsim((num, den), U=np.ones_like(t), T=t)
     return t, np.asarray(theta)
 

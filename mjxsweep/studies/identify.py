@@ -23,7 +23,6 @@ from typing import Any
 
 import numpy as np
 from matplotlib.figure import Figure
-from scipy import ndimage
 
 from .cases import CaseFile, check_table, load_cases
 from ..analysis.claims import leg_claims
@@ -338,6 +337,8 @@ def axis_labels(spec: IdentSpec) -> dict[str, list[str]]:
 
 def summary(result: dict[str, Any]) -> dict[str, Any]:
     """What the outcomes say: the agreeing set, its robustness, and per unknown the best agreement of each value."""
+    from scipy import ndimage  # here, not at the top: every command's start would pay for it
+
     spec, n = result["spec"], result["n_agree"]
     full = result["n_reported"]
     names, labels = axis_names(spec), axis_labels(spec)
