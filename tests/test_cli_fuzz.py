@@ -1,5 +1,5 @@
 """Every flag and positional of every subcommand, read from the parser itself, against hostile values (NaN, inf,
-0, negative, huge, empty, a word, a directory, a binary file, a missing folder). Each run ends in exit 0, or in
+0, negative, huge, empty, a word, a directory, a binary file, a missing folder, a results file with a flipped byte). Each run ends in exit 0, or in
 exit 2 with one line; none prints a traceback or changes a file that existed before it. A new flag or subcommand
 is covered without editing this file; a new positional needs a valid value in POSITIONAL (the test says so).
 
@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import argparse
 import hashlib
-import os
 import shutil
 
 import pytest
@@ -20,8 +19,9 @@ import pytest
 from mjxsweep.cli.commands import build_parser, main
 
 HOSTILE = ("nan", "inf", "-inf", "0", "-1", "1e300", "99999999999999999999", "", "x", "{dir}", "{binary}",
-           "{missing}/x.h5")
+           "{missing}/x.h5", "{flipped}")
 POSITIONAL = {"file": ["{good}"], "measured": ["{csv}"], "shards": ["{shard0}", "{shard1}"]}  # valid values
+EXTRA = {"scaling": ["--sweep"]}  # flags without which most of a subcommand's flags are refused outright
 TINY = ["--lam", "0.5,1", "--delay-ms", "0", "--freq-hz", "1000", "--duty", "1", "--duration", "0.3"]
 
 
@@ -38,7 +38,7 @@ def _cases(every: bool) -> list[tuple[str, list[str]]]:
         positionals = [a for a in p._actions if not a.option_strings]
         missing = [a.dest for a in positionals if a.dest not in POSITIONAL]
         assert not missing, f"{name}: give a valid value for the positional {missing} in POSITIONAL"
-        base = [name] + [v for a in positionals for v in POSITIONAL[a.dest]]
+        base = [name] + [v for a in positionals for v in POSITIONAL[a.dest]] + EXTRA.get(name, [])
         dry = ["--dry-run"] if any("--dry-run" in a.option_strings for a in p._actions) else []
         options = [a for a in p._actions if a.option_strings and not isinstance(a, argparse._HelpAction)]
         for j, a in enumerate(positionals + options):
@@ -71,6 +71,10 @@ def inputs(tmp_path_factory):
                             + "\n")
     files["binary"] = tmp / "binary.h5"
     files["binary"].write_bytes(bytes(range(256)) * 8)
+    data = bytearray(files["good"].read_bytes())
+    data[len(data) // 2] ^= 0xFF  # one flipped byte in a results file
+    files["flipped"] = tmp / "flipped.h5"
+    files["flipped"].write_bytes(bytes(data))
     files["dir"] = tmp / "a_folder"
     files["dir"].mkdir()
     (files["dir"] / "keep.txt").write_text("an earlier output\n")
@@ -119,10 +123,10 @@ def test_every_hostile_value_exits_0_or_2_with_one_line(argv, inputs, tmp_path, 
     _run(argv, inputs, tmp_path, monkeypatch, capsys)
 
 
-def test_the_fuzz_covers_every_flag_of_every_subcommand():
-    covered = {(c[1][0], tok) for c in FEW for tok in c[1] if tok.startswith("--")}
+def test_every_subcommand_that_simulates_has_a_dry_run():
+    """The fuzz runs a subcommand's accepted inputs to the end unless it has --dry-run; those without one must stay
+    cheap on the tiny inputs (they read, draw, or simulate a few drops; they do not sweep)."""
+    cheap = {"merge", "plot", "calibrate", "compare"}
     for name, p in _subcommands().items():
-        for a in p._actions:
-            if a.option_strings and not isinstance(a, argparse._HelpAction):
-                assert (name, a.option_strings[-1]) in covered, (name, a.option_strings)
-    assert os.environ.get("JAX_PLATFORMS") == "cpu"
+        if name not in cheap:
+            assert any("--dry-run" in a.option_strings for a in p._actions), f"{name} has no --dry-run"

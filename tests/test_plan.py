@@ -8,8 +8,8 @@ import pytest
 
 from mjxsweep.core.config import ConfigError, make_config
 from mjxsweep.engine import estimate, select
-from mjxsweep.engine.plan import (PLAN_BYTES_PER_CONFIG, bytes_per_config, check_plan_memory, chunk_plan, make_plan,
-                                  plan_history_len)
+from mjxsweep.engine.plan import (PLAN_BYTES_PER_CONFIG, available_memory, bytes_per_config, check_plan_memory,
+                                  chunk_plan, make_plan, plan_history_len)
 from mjxsweep.robots import get_robot
 
 LEG = get_robot("leg")
@@ -54,6 +54,12 @@ def test_planning_takes_no_more_host_memory_than_the_estimate_says():
 
 
 def test_a_plan_larger_than_the_hosts_memory_is_refused_before_it_is_built():
+    if available_memory() is None:
+        pytest.skip("no /proc/meminfo: the host's available memory is unknown here")
+    config = make_config({"lam": [i / 9999 for i in range(10000)], "delay_ms": [float(i) for i in range(1000)],
+                          "duty": [i / 100 for i in range(1, 101)], "max_configs": 10**12})  # 5e9: 2 TB to plan
+    with pytest.raises(ConfigError, match="^max_configs: planning 5000000000 configurations takes"):
+        estimate(config, select("cpu"))  # refused before flat_grid would allocate it
     with pytest.raises(ConfigError, match=r"^max_configs: planning 1000000000000 configurations takes"):
         check_plan_memory(10**12)  # 400 TB: more than any host has
     check_plan_memory(4725)

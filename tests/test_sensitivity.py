@@ -38,10 +38,12 @@ def test_changed_cells_and_claims_against_the_baseline(tmp_path):
     base, low, _ = res["rows"]
     assert base["changed"] == 0 and base["viable_share"] > 0
     assert low["viable_share"] == 0 and low["now_failed"] == low["changed"] == int(base["viable"].sum())
-    assert low["lam_lands_to_60ms"] is None and not low["hybrid_lands_to_60ms"]
+    # TINY's delays stop short of 60 ms: the claim is not judged, and the table says so
+    assert low["lam_lands_to_60ms"] is None and low["hybrid_lands_to_60ms"] is None
     assert base["active_fails_from_ms"] in (0.0, 30.0, None)
     table = format_table(res)
     assert table.count("\n") == 2 + len(alts) - 1 and "everything too low" in table
+    assert table.splitlines()[2].endswith("| not on this grid | not on this grid |")
     assert np.array_equal(base["viable"].shape, cfg.grid_shape)
 
 

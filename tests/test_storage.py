@@ -58,7 +58,7 @@ def test_an_edited_value_is_refused(written, tmp_path):
     shutil.copy(written, edited)
     with h5py.File(edited, "r+") as fh:
         fh["final_height_m"][0, 0, 0, 0] = 0.5
-    with pytest.raises(StorageError, match="does not match its digest"):
+    with pytest.raises(StorageError, match="do not match the digest written with it"):
         read_results(edited)
 
 

@@ -8,18 +8,16 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
-import os
 import time
 from pathlib import Path
 
-import h5py
 import matplotlib
 import numpy as np
 from matplotlib.cm import ScalarMappable
 from matplotlib.colors import Normalize
 from matplotlib.figure import Figure
 
-from ..storage import make_dir, write_figure, write_labelled, write_scale
+from ..storage import make_dir, write_atomic, write_figure, write_labelled, write_scale
 from . import pendulum as an
 
 PAPER_LAM = tuple(round(0.05 * i, 10) for i in range(21))
@@ -60,9 +58,9 @@ def scalar_report(params: an.PendulumParams, lam: float, delay_s: float, freq_hz
 
 
 def _write_h5(path: Path, result: dict, params: an.PendulumParams, dt: float, min_on_s: float) -> None:
-    """analysis.h5: axes as HDF5 dimension scales, grid datasets attached to them (written via a .tmp, then renamed)."""
-    tmp = path.with_name(path.name + ".tmp")
-    with h5py.File(tmp, "w") as f:
+    """analysis.h5: axes as HDF5 dimension scales, grid datasets attached to them (storage's atomic, sealed writer)."""
+
+    def fill(f) -> None:
         f.attrs["params"] = json.dumps(dataclasses.asdict(params))
         f.attrs["dt_s"] = dt
         f.attrs["min_on_s"] = min_on_s
@@ -82,7 +80,7 @@ def _write_h5(path: Path, result: dict, params: an.PendulumParams, dt: float, mi
         for name, doc in (("critical_delay_s", "exact continuous-time delay margin (inf: stable for every delay)"),
                           ("pade_critical_delay_s", "delay margin of the Padé-3 model (inf: stable for every delay)")):
             write_labelled(f, name, np.asarray(result[name], dtype=np.float64), [scales["lam"]], "s", doc, label=True)
-    os.replace(tmp, path)
+    write_atomic(path, fill)
 
 
 def _plant(params: an.PendulumParams, lam: float) -> tuple[float, float, float, float, float]:

@@ -9,6 +9,7 @@ import math
 import os
 import signal
 import sys
+import tempfile
 import warnings
 from pathlib import Path
 from typing import Any
@@ -40,6 +41,7 @@ from ..storage.lock import OutputLock
 from ..storage.results import (StorageError, check_writable, config_digest, merge_shards, read_results,
                                write_bytes_atomic)
 from ..engine import dry_run_report, run_to_file, select, viable_share
+from ..engine.plan import check_plan_memory
 
 AXIS_FLAGS = {"lam": "--lam", "delay_ms": "--delay-ms", "freq_hz": "--freq-hz", "duty": "--duty",
               "drop_height_m": "--drop-height-m", "k_total": "--k-total",
@@ -186,6 +188,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
                                f"{config_digest(config)}); pass --force to replace it")
         print(f"resume: {args.out} is complete; nothing to do")
         return 0
+    check_plan_memory(config.n_configs)  # before the grid is expanded, even for its warnings
     flat_grid(config)  # rounding warnings (delays, periods) now, before anything compiles
     shard = _parse_shard(args.shard)
     if not args.dry_run:
@@ -305,15 +308,20 @@ def cmd_scaling(args: argparse.Namespace) -> int:
         return 0
     axes = {k: parse_spec(k, getattr(args, k)) for k in ("freq_hz", "duty") if getattr(args, k)}
     knobs = {k: getattr(args, k) for k in ("tol", "prescan") if getattr(args, k) is not None}
+    if args.dry_run:  # the models are made and checked in a folder that is removed again: a dry run writes nothing
+        if args.model_dir:
+            check_writable(Path(args.model_dir) / "leg.xml", force=True, field="model_dir")
+        with tempfile.TemporaryDirectory() as folder:
+            spec = sc.make_scaling(masses, **axes, **knobs, model_dir=folder)
+        _check_json(args, force=args.force)
+        print(f"scaling     {len(spec['masses'])} masses x {len(spec['freq_hz'])} rates x {len(spec['duty'])} duties: "
+              f"one boundary search per mass (tol {spec['tol']:g}, pre-scan {spec['prescan']})")
+        return 0
     spec = sc.make_scaling(masses, **axes, **knobs, model_dir=args.model_dir)  # validated before anything compiles
     out = args.out or "outputs/scaling.h5"
     check_writable(Path(out), force=args.force or args.resume)
     _check_json(args, force=args.force)
     _setup_jax(args.device)
-    if args.dry_run:
-        print(f"scaling     {len(spec['masses'])} masses x {len(spec['freq_hz'])} rates x {len(spec['duty'])} duties: "
-              f"one boundary search per mass (tol {spec['tol']:g}, pre-scan {spec['prescan']})")
-        return 0
     result = sc.run_scaling(spec, out, device=args.device, backend=args.backend,
                             progress=not (args.quiet or args.json == "-"), force=args.force, resume=args.resume)
     figure = None if args.no_plots else str(sc.plot_scaling_file(result["path"]))
@@ -368,9 +376,8 @@ def cmd_analyze(args: argparse.Namespace) -> int:
     try:
         return _analyze(args)
     except np.linalg.LinAlgError as err:  # a plant within the ranges whose matrices still overflow at this dt
-        raise ConfigError(f"params: the pendulum I = {args.inertia}, B = {args.damping}, K = {args.k_total}, "
-                          f"mgl = {args.mgl} cannot be discretised at dt = {args.dt:g} s ({err}); use a smaller --dt "
-                          "or other parameters") from None
+        raise ConfigError(f"params: the pendulum (--inertia, --damping, --k-total, --mgl, --length) cannot be "
+                          f"discretised at dt = {args.dt:g} s ({err}); use a smaller --dt or other parameters") from None
 
 
 def _analyze(args: argparse.Namespace) -> int:

@@ -24,7 +24,7 @@ WARN_EACH = 5  # rounded values named one by one; the rest in one line
 
 
 def period_steps(freq_hz: np.ndarray, dt: float) -> np.ndarray:
-    """Control period (whole physics steps) of each frequency; warns once per frequency that had to be rounded."""
+    """Control period (whole physics steps) of each frequency; warns for each that had to be rounded (WARN_EACH)."""
     freq_hz = np.asarray(freq_hz, dtype=float)
     steps = np.maximum(_steps(1.0 / freq_hz, dt), 1)
     rounded = [(f, n) for f, n in zip(freq_hz.ravel(), steps.ravel())
@@ -39,7 +39,7 @@ def period_steps(freq_hz: np.ndarray, dt: float) -> np.ndarray:
 
 
 def delay_steps(delay_s: np.ndarray, dt: float) -> np.ndarray:
-    """Delays rounded to whole physics steps; warns once per delay that had to be rounded."""
+    """Delays rounded to whole physics steps; warns for each that had to be rounded (WARN_EACH)."""
     delay_s = np.asarray(delay_s, dtype=float)
     steps = _steps(delay_s, dt)
     rounded = [(d, n) for d, n in zip(delay_s.ravel(), steps.ravel())

@@ -179,10 +179,13 @@ def write_scaled_model(mass_kg: float, directory: str | Path | None = None, sour
     folder = model_dir(directory)
     path = folder / f"leg_{check_mass(mass_kg):.6g}kg_{hashlib.sha256(text.encode()).hexdigest()[:12]}.xml"
     if not (path.is_file() and path.read_text() == text):
-        folder.mkdir(parents=True, exist_ok=True)
-        with tempfile.NamedTemporaryFile("w", dir=folder, delete=False, suffix=".tmp") as tmp:
-            tmp.write(text)
-        os.replace(tmp.name, path)
+        try:
+            folder.mkdir(parents=True, exist_ok=True)
+            with tempfile.NamedTemporaryFile("w", dir=folder, delete=False, suffix=".tmp") as tmp:
+                tmp.write(text)
+            os.replace(tmp.name, path)
+        except OSError as err:  # a file where the folder goes, no permission, a full disk
+            raise ConfigError(f"model_dir: cannot write the scaled model into {folder}: {err.strerror or err}") from None
     return path
 
 

@@ -298,8 +298,7 @@ def batch_job(out: Path, *, resume: bool, force: bool, what: str) -> Iterator[Ba
     batches are offered, else an existing one is refused unless `force` discards it. The folder is removed when the
     block exits normally (after the caller wrote OUT), and kept for --resume when it raises."""
     out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    lock = OutputLock(out)
+    lock = OutputLock(out)  # makes the output's folder (and removes it again if the job is refused)
     try:
         check_writable(out, force=force or resume)  # again, under the lock
         folder = partial_dir(out)
@@ -317,13 +316,16 @@ def batch_job(out: Path, *, resume: bool, force: bool, what: str) -> Iterator[Ba
             except (OSError, ValueError):
                 theirs = None
             if theirs != owner:
-                made = theirs.get("job") if isinstance(theirs, dict) else ("a sweep" if (folder / META).exists()
-                                                                            else "an older mjxsweep or another program")
+                made = (theirs.get("job") if isinstance(theirs, dict) and theirs.get("job") else
+                        "a sweep" if (folder / META).exists() else "an older mjxsweep or another program")
                 raise StorageError(f"resume: {folder} holds the partial results of {made}, not of this {what}; "
                                    "resume it with the command that made it, or pass --force to start over")
-        else:
-            folder.mkdir()
-            atomic_write(folder, JOB, json.dumps(owner).encode())
+        else:  # the folder appears whole, with its job.json (a kill in between leaves only a hidden .new folder)
+            fresh = folder.with_name(f".{folder.name}.new{os.getpid()}")
+            shutil.rmtree(fresh, ignore_errors=True)
+            fresh.mkdir()
+            atomic_write(fresh, JOB, json.dumps(owner).encode())
+            os.rename(fresh, folder)
         yield BatchStore(folder)
         shutil.rmtree(folder)
     finally:

@@ -97,9 +97,13 @@ def check_writable(path: Path, force: bool, field: str = "out") -> None:
 def describe_file(path: Path) -> str:
     """'a finished mjxsweep file', 'an mjxsweep shard file', 'a foreign HDF5 file' or 'not an HDF5 file'."""
     try:
+        check_sealed(path)
+    except StorageError:
+        return "a damaged or edited mjxsweep file"
+    try:
         with h5py.File(path, "r") as fh:
             fmt = fh.attrs.get("format")
-    except OSError:
+    except H5_ERRORS:
         return "not an HDF5 file"
     return {FORMAT: "a finished mjxsweep file", FORMAT + "+shard": "an mjxsweep shard file"}.get(
         fmt, "a foreign HDF5 file")
@@ -204,12 +208,12 @@ def write_atomic(path: Path, fill) -> Path:
     """An HDF5 file built by `fill(fh)` in memory, then written to a `.tmp` sibling, flushed and renamed into place.
 
     HDF5 itself never touches the disk (a full disk inside HDF5's writer crashed the process), so a full disk or any
-    other write error is one StorageError and leaves no `.tmp` behind."""
+    other write error is one StorageError and leaves no `.tmp` behind. The file is sealed: its first 512 bytes (an
+    HDF5 userblock) hold the SHA-256 of the rest, which `open_checked` verifies before HDF5 reads anything."""
     buf = io.BytesIO()
-    with h5py.File(buf, "w") as fh:
+    with h5py.File(buf, "w", userblock_size=USERBLOCK) as fh:
         fill(fh)
-        fh.attrs[DIGEST] = content_digest(fh)  # read back by open_checked: an edited or damaged file is refused
-    return write_bytes_atomic(path, buf.getbuffer(),
+    return write_bytes_atomic(path, _seal(bytearray(buf.getbuffer())),  # read back through open_checked
                               full_disk_hint="; free some space and rerun with --resume (the computed chunks are kept)")
 
 
@@ -249,10 +253,10 @@ def make_dir(path: str | Path, field: str) -> Path:
 
 
 def write_figure(fig, path: str | Path, *, dpi: int = 110, field: str = "figure") -> Path:
-    """A matplotlib Figure drawn to PNG in memory, then written like every other output (write_bytes_atomic): a full
+    """A matplotlib Figure drawn in memory (PNG, or the format of the name's suffix: .pdf, .svg), then written like every other output (write_bytes_atomic): a full
     disk or a folder that is a file is one StorageError naming `field`, and no half-written PNG is left."""
     buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=dpi)
+    fig.savefig(buf, format=Path(path).suffix[1:].lower() or "png", dpi=dpi)  # the format the name asks for
     return write_bytes_atomic(Path(path), buf.getvalue(), field=field)
 
 
@@ -332,58 +336,59 @@ def _read_reference(fh) -> dict[str, Any] | None:
     return {"metrics": metrics, "heights": heights.reshape(-1, heights.shape[-1])}
 
 
-DIGEST = "content_sha256"
-_SCALE_ATTRS = {"DIMENSION_LIST", "REFERENCE_LIST", "CLASS", "NAME", DIGEST}  # HDF5's own bookkeeping, and the digest
+USERBLOCK = 512  # bytes before the HDF5 data: a magic line and the SHA-256 of every byte after the userblock
+MAGIC = b"mjxsweep-sha256:"
+H5_ERRORS = (OSError, RuntimeError, KeyError, ValueError, TypeError, IndexError, AttributeError)  # damaged HDF5
 
 
-def _value_bytes(v) -> bytes:
-    a = np.asarray(v)
-    if a.dtype.kind == "O":
-        return b"\x00".join(x if isinstance(x, bytes) else str(x).encode() for x in a.ravel())
-    return a.dtype.str.encode() + str(a.shape).encode() + a.tobytes()
+def _seal(data: bytearray) -> bytes:
+    """Write the digest of data[USERBLOCK:] into the userblock HDF5 left empty."""
+    digest = hashlib.sha256(memoryview(data)[USERBLOCK:]).hexdigest().encode()
+    data[:USERBLOCK] = (MAGIC + digest + b"\n").ljust(USERBLOCK, b"\0")
+    return bytes(data)
 
 
-def content_digest(fh: h5py.File) -> str:
-    """SHA-256 over every dataset's name, type, shape and values and every attribute (HDF5's dimension-scale
-    bookkeeping aside): what a file holds, independent of where HDF5 put it."""
-    h = hashlib.sha256()
-
-    def attrs(name, obj):
-        for k in sorted(obj.attrs):
-            if k not in _SCALE_ATTRS:
-                h.update(f"{name}@{k}".encode() + _value_bytes(obj.attrs[k]))
-
-    attrs("/", fh)
-
-    def visit(name, obj):
-        attrs(name, obj)
-        if isinstance(obj, h5py.Dataset):
-            h.update(name.encode() + _value_bytes(obj[()]))
-
-    fh.visititems(visit)
-    return h.hexdigest()
+def check_sealed(path: str | Path, field: str = "file") -> None:
+    """Refuse a file of ours whose bytes changed since it was written, before HDF5 parses any of them (a damaged
+    HDF5 header can crash or hang the library); files without the seal are older or not ours and pass."""
+    path = Path(path)
+    try:
+        with open(path, "rb") as fh:
+            head = fh.read(USERBLOCK)
+            if not head.startswith(MAGIC):
+                return
+            h = hashlib.sha256()
+            while block := fh.read(1 << 20):
+                h.update(block)
+    except OSError as err:
+        raise StorageError(f"{field}: cannot read {path}: {err.strerror}") from None
+    want = head[len(MAGIC):len(MAGIC) + 64]
+    if h.hexdigest().encode() != want:
+        raise StorageError(f"{field}: {path} is damaged or was edited (its bytes do not match the digest written "
+                           "with it)")
 
 
 @contextlib.contextmanager
 def open_checked(path: str | Path, field: str = "file") -> Iterator[h5py.File]:
-    """An HDF5 file we wrote, opened for reading with its content digest checked (files without one are older and
-    read as they are); damage or a hand edit is one StorageError naming `field` (see `reading`)."""
+    """An HDF5 file we wrote, its seal checked (check_sealed), then opened for reading; damage that HDF5 itself
+    reports is one StorageError naming `field` too (see `reading`)."""
+    path = Path(path)
+    if not path.is_file():
+        raise StorageError(f"{field}: {path} does not exist" if not path.exists() else f"{field}: {path} is not a file")
+    check_sealed(path, field)
     with reading(path, field), h5py.File(path, "r") as fh:
-        want = fh.attrs.get(DIGEST)
-        if want is not None and content_digest(fh) != (want.decode() if isinstance(want, bytes) else want):
-            raise StorageError(f"{field}: {path} is damaged or was edited (its content does not match its digest)")
         yield fh
 
 
 @contextlib.contextmanager
 def reading(path: str | Path, field: str = "file") -> Iterator[None]:
-    """Around the reading of an HDF5 file we wrote: a damaged or hand-edited file (flipped bytes, a missing attribute
-    or dataset, a checksum that fails) is one StorageError naming `field`, never a traceback or a partial reading."""
+    """Around the reading of an HDF5 file: what HDF5 reports as damage (and a missing attribute or dataset) is one
+    StorageError naming `field`, never a traceback; sealed files are checked before this (open_checked)."""
     try:
         yield
     except MjxsweepError:
         raise
-    except (OSError, RuntimeError, KeyError, ValueError, TypeError, IndexError) as err:
+    except H5_ERRORS as err:
         reason = (str(err).splitlines() or [""])[0]
         raise StorageError(f"{field}: {path} is damaged or was edited ({type(err).__name__}: {reason})") from None
 
@@ -393,6 +398,7 @@ def read_results(path: str | Path) -> dict[str, Any]:
     path = Path(path)
     if not path.is_file():
         raise StorageError(f"file: {path} does not exist")
+    check_sealed(path)  # a damaged file says so, before anything reads it
     kind = describe_file(path)
     if kind != "a finished mjxsweep file":
         hint = "; join shards with `mjxsweep merge`" if "shard" in kind else ""
