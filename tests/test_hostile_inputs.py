@@ -105,3 +105,15 @@ def test_a_bug_is_not_disguised_as_a_user_error(monkeypatch):
     with pytest.raises(ZeroDivisionError):
         main(["sweep", "--dry-run", *TINY])
     assert os.environ.get("JAX_PLATFORMS") == "cpu"
+
+
+def test_a_bad_library_setting_in_the_environment_is_one_line(tmp_path):
+    """tqdm reads TQDM_* when it is imported, so this runs the CLI as a user does, in a new process."""
+    import subprocess
+    import sys
+
+    env = {**os.environ, "TQDM_MININTERVAL": "x"}
+    proc = subprocess.run([sys.executable, "-m", "mjxsweep", "sweep", *TINY, "--out", str(tmp_path / "x.h5")],
+                          capture_output=True, text=True, env=env, timeout=300)
+    assert proc.returncode == 2 and proc.stderr.count("\n") == 1, proc.stderr
+    assert proc.stderr.startswith("mjxsweep: error: environment: TQDM_MININTERVAL='x'") and not list(tmp_path.iterdir())

@@ -297,7 +297,7 @@ def test_mjx_in_float64_is_mujoco_c_on_the_same_solver(option_config):
         import subprocess
         import sys
         env = os.environ | {"JAX_ENABLE_X64": "1", "JAX_PLATFORMS": "cpu"}
-        run = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider",
+        run = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", "-m", "slow",
                               f"{__file__}::test_mjx_in_float64_is_mujoco_c_on_the_same_solver"],
                              env=env, capture_output=True, text=True, cwd=os.path.dirname(__file__), timeout=900)
         assert run.returncode == 0 and "1 passed" in run.stdout, run.stdout[-3000:] + run.stderr[-2000:]

@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import argparse
+import io
 import json
 import math
 import os
@@ -451,6 +452,21 @@ def cmd_compare(args: argparse.Namespace) -> int:
     return 0
 
 
+def _check_environment() -> None:
+    """Settings read from the environment by the libraries the CLI drives fail here, with one line, rather than in
+    the middle of a run (tqdm reads TQDM_* as its defaults: TQDM_MININTERVAL=x broke the first progress bar)."""
+    names = sorted(k for k in os.environ if k.startswith("TQDM_"))
+    if names:
+        from tqdm import tqdm
+
+        try:
+            for _ in tqdm(range(2), file=io.StringIO()):
+                pass
+        except (TypeError, ValueError) as err:
+            raise ConfigError(f"environment: {', '.join(f'{k}={os.environ[k]!r}' for k in names)} is not what tqdm "
+                              f"accepts ({err})") from None
+
+
 def _setup_jax(device: str | None) -> None:
     """Process-wide JAX settings belong to the CLI: platform choice, GPU memory preallocation and the persistent
     compilation cache (read when the backend starts, so this runs before the first JAX call)."""
@@ -643,6 +659,7 @@ def main(argv: list[str] | None = None, handlers: tuple[dict, list[int]] | None 
     kept = ("; the finished chunks are kept in OUT.partial/: rerun the same command with --resume"
             if args.command == "sweep" else "")
     try:
+        _check_environment()
         return args.func(args)
     except MjxsweepError as err:  # one line, also for a library's multi-line message (MuJoCo's XML errors)
         text = "; ".join(line.strip() for line in str(err).splitlines() if line.strip())
