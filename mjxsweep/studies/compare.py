@@ -102,15 +102,15 @@ def _check_key(key: str, where: str, extra: tuple[str, ...] = ()) -> None:
         raise ConfigError(where + str(unknown_key_error(key, known)))
 
 
-def _rows(path: Path):
+def _rows(path: Path, field: str = "measured"):
     """(line number, cells) of the non-empty, non-comment lines; the `# key = value` lines as (lineno, key, value)."""
     rows, header = [], []
     try:
         content = path.read_bytes().decode("utf-8-sig")
     except UnicodeDecodeError:
-        raise ConfigError(f"measured: {path} is not a text file (a CSV is UTF-8 text)") from None
+        raise ConfigError(f"{field}: {path} is not a text file (a CSV is UTF-8 text)") from None
     except OSError as err:
-        raise ConfigError(f"measured: cannot read {path}: {err.strerror or err}") from None
+        raise ConfigError(f"{field}: cannot read {path}: {err.strerror or err}") from None
     for lineno, line in enumerate(content.splitlines(), 1):
         text = line.strip()
         if not text:
@@ -177,7 +177,7 @@ def _is_manifest_csv(path: Path) -> bool:
 
 
 def _read_csv_manifest(path: Path) -> tuple[list[tuple[Path, dict, str]], dict[str, Any]]:
-    rows, head = _rows(path)
+    rows, head = _rows(path, "manifest")
     where = f"manifest {path}: "
     settings = _header(head, where, path.parent)
     if not rows:
