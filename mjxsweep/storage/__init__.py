@@ -6,10 +6,11 @@ The public helpers for writers and readers are exported here; studies use only t
 from .chunkstore import BatchStore, batch_job_to_file, partial_dir
 from .labelled import write_labelled, write_scale
 from .lock import OutputLock
-from .results import (StorageError, check_writable, config_digest, describe_file, make_dir, merge_shards, metric_specs, now, open_checked,
-                      read_results, reading, versions, write_atomic, write_bytes_atomic, write_figure, write_gridded)
+from .results import (H5_ERRORS, StorageError, check_sealed, check_writable, config_digest, decoded_attrs,
+                      describe_file, make_dir, merge_shards, metric_specs, now, open_checked, read_results, reading,
+                      versions, write_atomic, write_bytes_atomic, write_figure, write_gridded)
 
-__all__ = ["BatchStore", "OutputLock", "StorageError", "batch_job_to_file", "check_writable", "config_digest",
-           "describe_file", "make_dir", "merge_shards", "metric_specs", "now", "open_checked", "partial_dir", "read_results",
-           "reading", "versions", "write_atomic", "write_bytes_atomic", "write_figure", "write_gridded",
-           "write_labelled", "write_scale"]
+__all__ = ["BatchStore", "H5_ERRORS", "OutputLock", "StorageError", "batch_job_to_file", "check_sealed",
+           "check_writable", "config_digest", "decoded_attrs", "describe_file", "make_dir", "merge_shards",
+           "metric_specs", "now", "open_checked", "partial_dir", "read_results", "reading", "versions", "write_atomic",
+           "write_bytes_atomic", "write_figure", "write_gridded", "write_labelled", "write_scale"]

@@ -369,15 +369,24 @@ def check_sealed(path: str | Path, field: str = "file") -> None:
 
 
 @contextlib.contextmanager
-def open_checked(path: str | Path, field: str = "file") -> Iterator[h5py.File]:
+def open_checked(path: str | Path, field: str = "file", fmt: str | None = None,
+                 what: str = "") -> Iterator[h5py.File]:
     """An HDF5 file we wrote, its seal checked (check_sealed), then opened for reading; damage that HDF5 itself
-    reports is one StorageError naming `field` too (see `reading`)."""
+    reports is one StorageError naming `field` too (see `reading`). With `fmt`, a file of another format is refused
+    as not being `what` (e.g. "an mjxsweep boundary file")."""
     path = Path(path)
     if not path.is_file():
         raise StorageError(f"{field}: {path} does not exist" if not path.exists() else f"{field}: {path} is not a file")
     check_sealed(path, field)
     with reading(path, field), h5py.File(path, "r") as fh:
+        if fmt is not None and fh.attrs.get("format") != fmt:
+            raise StorageError(f"{field}: {path} is not {what} (format {fh.attrs.get('format')!r})")
         yield fh
+
+
+def decoded_attrs(obj) -> dict[str, Any]:
+    """An HDF5 object's attributes, byte strings decoded."""
+    return {k: (v.decode() if isinstance(v, bytes) else v) for k, v in obj.attrs.items()}
 
 
 @contextlib.contextmanager

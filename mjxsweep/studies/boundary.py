@@ -44,8 +44,8 @@ from ..core.grid import AXIS_UNITS, FlatGrid, axis_values, delay_steps, flat_gri
 from ..core.metrics import STATUS_TABLE
 from ..engine import Machine, estimate, run_stored, select, validate
 from ..robots import get_robot
-from ..storage import (BatchStore, StorageError, batch_job_to_file, config_digest, open_checked, write_gridded,
-                       write_labelled, write_scale)
+from ..storage import (BatchStore, H5_ERRORS, StorageError, batch_job_to_file, check_sealed, config_digest,
+                       decoded_attrs, open_checked, write_gridded, write_labelled, write_scale)
 
 FORMAT = "mjxsweep.boundary/1"
 ALONG = {"lam": "lam", "delay": "delay_ms"}  # --along -> the config axis searched
@@ -439,19 +439,18 @@ def format_summary(result: dict[str, Any]) -> str:
 
 def is_boundary_file(path: str | os.PathLike) -> bool:
     try:
+        check_sealed(path)  # before HDF5 parses a damaged file
         with h5py.File(path, "r") as fh:
             return fh.attrs.get("format") == FORMAT
-    except (OSError, RuntimeError):  # not HDF5, or damaged: read_results says which
+    except (StorageError, *H5_ERRORS):  # not HDF5, or damaged: read_results says which
         return False
 
 
 def read_boundary(path: str | os.PathLike) -> dict[str, Any]:
     """A boundary file as plain NumPy: axes (the columns'), the boundary, the brackets, the attributes."""
     path = Path(path)
-    with open_checked(path) as fh:
-        if fh.attrs.get("format") != FORMAT:
-            raise StorageError(f"file: {path} is not an mjxsweep boundary file (format {fh.attrs.get('format')!r})")
-        attrs = {k: (v.decode() if isinstance(v, bytes) else v) for k, v in fh.attrs.items()}
+    with open_checked(path, fmt=FORMAT, what="an mjxsweep boundary file") as fh:
+        attrs = decoded_attrs(fh)
         along = attrs["along"]
         config = json.loads(attrs["config"])
         dims = json.loads(attrs["column_dims"])

@@ -28,8 +28,8 @@ from ..core.grid import points
 from ..core.metrics import STATUS_TABLE
 from ..robots import get_robot, model_path, robot_config
 from ..engine import Machine, SaveAt, run, select
-from ..storage import (OutputLock, check_writable, metric_specs, now, open_checked, write_figure, write_gridded,
-                       write_labelled, write_scale)
+from ..storage import (OutputLock, check_writable, decoded_attrs, metric_specs, now, open_checked, write_figure,
+                       write_gridded, write_labelled, write_scale)
 
 CASES_TOML = "quadruped_cases.toml"
 FORMAT_CASES = "mjxsweep.quadruped_cases/1"
@@ -312,11 +312,9 @@ def write_cases_file(path: Path, case_file: CaseFile, res: dict[str, Any], paper
 
 def read_cases_file(path: str | os.PathLike) -> dict[str, Any]:
     """Load a cases file into plain NumPy: every dataset, and the attributes (config decoded)."""
-    with open_checked(path) as fh:
-        if fh.attrs.get("format") != FORMAT_CASES:
-            raise ConfigError(f"file: {path} is not an mjxsweep quadruped cases file")
+    with open_checked(path, fmt=FORMAT_CASES, what="an mjxsweep quadruped cases file") as fh:
         data = {k: fh[k][...] for k in fh}
-        attrs = {k: (v.decode() if isinstance(v, bytes) else v) for k, v in fh.attrs.items()}
+        attrs = decoded_attrs(fh)
         return {"data": data, "attrs": attrs, "config": json.loads(attrs["config"])}
 
 

@@ -34,7 +34,8 @@ from ..core.grid import AXIS_UNITS, axis_values
 from ..core.metrics import STATUS_TABLE
 from ..robots import get_robot, robot_config
 from ..robots.scaled_leg import MASS_RANGE_KG, REFERENCE_MASS_KG, check_mass, scaled_leg
-from ..storage import BatchStore, StorageError, batch_job_to_file, open_checked, write_figure, write_gridded, write_labelled
+from ..storage import (BatchStore, batch_job_to_file, decoded_attrs, open_checked, write_figure, write_gridded,
+                       write_labelled)
 from .boundary import make_search, search_boundary
 
 LAW_COEFF_S = 0.031  # s at 1 kg
@@ -274,10 +275,8 @@ def run_scaling(spec: dict[str, Any], out_path: str | os.PathLike, *, device=Non
 def read_scaling(path: str | os.PathLike) -> dict[str, Any]:
     """A scaling file as plain NumPy: axes, the (mass, freq, duty) arrays, the per-mass arrays, attributes."""
     path = Path(path)
-    with open_checked(path) as fh:
-        if fh.attrs.get("format") != FORMAT:
-            raise StorageError(f"file: {path} is not an mjxsweep scaling file (format {fh.attrs.get('format')!r})")
-        attrs = {k: (v.decode() if isinstance(v, bytes) else v) for k, v in fh.attrs.items()}
+    with open_checked(path, fmt=FORMAT, what="an mjxsweep scaling file") as fh:
+        attrs = decoded_attrs(fh)
         data = {k: fh[k][...] for k in fh if k != "mjcf"}
     return {"axes": {k: data.pop(k) for k in ("mass_kg", "freq_hz", "duty")}, **data, "attrs": attrs}
 
