@@ -105,6 +105,7 @@ def _run(argv, inputs, tmp_path, monkeypatch, capsys):
     assert {p: after.get(p) for p in before} == before, f"{argv} changed or removed an input or an earlier output"
     if "--dry-run" in argv:
         assert not inputs["missing"].parent.parent.exists(), f"{argv} made a folder in a dry run"
+        assert not list(tmp_path.iterdir()), f"{argv} wrote {list(tmp_path.iterdir())} in a dry run"
     shutil.rmtree(inputs["missing"].parent.parent, ignore_errors=True)  # an output folder a run may make
 
 
