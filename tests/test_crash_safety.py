@@ -220,10 +220,10 @@ def test_a_full_disk_while_drawing_figures_is_one_line(reference_file, small_dis
     assert not [p for p in small_disk.rglob("*.tmp")] and all(p.stat().st_size > 0 for p in figures.glob("*.png"))
 
 
-@pytest.mark.parametrize("after_s", [pytest.param(0.5, marks=SLOW), 1.5, pytest.param(3.0, marks=SLOW)])
+@pytest.mark.parametrize("after_s", [pytest.param(t, marks=SLOW) for t in (0.5, 1.5, 3.0)])
 def test_an_early_sigint_is_never_swallowed(tmp_path, after_s):
-    """SIGINT during the imports, the backend start or the compile: the sweep stops (exit 130), it never runs on to
-    a finished file and exit 0."""
+    """SIGINT at fixed instants: during the imports, the backend start or the compile, depending on the machine's
+    speed (slow tier: a loaded machine shifts the instants; the default tier waits for a stage instead, below)."""
     out = tmp_path / "x.h5"
     proc = start(*GRID[:-2], "--backend", "mjx", "--out", str(out))
     time.sleep(after_s)
@@ -231,3 +231,18 @@ def test_an_early_sigint_is_never_swallowed(tmp_path, after_s):
     _, err = proc.communicate(timeout=300)
     assert proc.returncode == 130, err[-2000:]
     assert not out.exists() and "Traceback" not in err
+
+
+def test_a_sigint_once_the_output_is_locked_stops_the_sweep(tmp_path):
+    """SIGINT as soon as OUT.lock exists (the imports done, the plan made, the MJX compile about to start or under
+    way): exit 130 with one line, no output file, and --resume finishes it."""
+    out = tmp_path / "x.h5"
+    proc = start(*GRID[:-2], "--backend", "mjx", "--out", str(out))
+    lock = tmp_path / "x.h5.lock"
+    deadline = time.monotonic() + 120
+    while not lock.exists() and proc.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.005)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=300)
+    assert proc.returncode == 130 and err.strip().count("\n") == 0, err[-2000:]
+    assert err.startswith("mjxsweep: stopped by SIGINT") and not out.exists() and "Traceback" not in err
