@@ -30,9 +30,16 @@ def cli(*args, check=True, **kw):
     return proc
 
 
+def _foreground_signals():
+    """In the child: SIGINT, SIGTERM and SIGHUP as a foreground command has them. A test run in the background
+    (`cmd &` in a script) inherits SIGINT ignored, and mjxsweep rightly keeps an ignored signal ignored."""
+    for s in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
+        signal.signal(s, signal.SIG_DFL)
+
+
 def start(*args):
     return subprocess.Popen([sys.executable, "-m", "mjxsweep", *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True)
+                            text=True, preexec_fn=_foreground_signals)
 
 
 def partial(out: Path) -> Path:
