@@ -225,3 +225,16 @@ def test_map_marks_classes_repeats_and_gaps(tmp_path):
         {**row(1.0, 0.0, 0.5, True, True), "freq_hz": 10.0}]
     assert [r["cell"] for r in rows[:5]] == ["good", "good", "failed_both", "viable_high_error", "disagree"]
     assert plot_map(rows, tmp_path / "m.png").stat().st_size > 5_000
+
+
+@pytest.mark.parametrize("head,fragment", [("# lam = 1\n# lam = 0.5\n", "lam is given twice in the header"),
+                                           ("# lam = 1\n", "a column is named twice")])
+def test_a_key_or_column_given_twice_is_refused(tmp_path, head, fragment):
+    from mjxsweep.studies.compare import read_measured
+
+    columns = "time_s,hip_height_m" if "twice in the header" in fragment else "time_s,time_s,hip_height_m"
+    rows = "\n".join(",".join([f"{0.001 * i:.3f}"] * columns.count(",") + ["0.4"]) for i in range(20))
+    path = tmp_path / "m.csv"
+    path.write_text(head + "# freq_hz = 1000\n# delay_ms = 0\n# duty = 1\n" + columns + "\n" + rows + "\n")
+    with pytest.raises(ConfigError, match=fragment):
+        read_measured(path)

@@ -407,7 +407,7 @@ def _analyze(args: argparse.Namespace) -> int:
         rep = run_analysis(args.out_dir, params, lam=axes["lam"],
                            delay_s=None if axes["delay_ms"] is None else tuple(d * 1e-3 for d in axes["delay_ms"]),
                            freq_hz=axes["freq_hz"], duty=axes["duty"], dt=args.dt)
-    _print_result(args, lines(rep), rep)
+        _print_result(args, lines(rep), rep)  # --json PATH too, before another analyze may start
     return 0
 
 

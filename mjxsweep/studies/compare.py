@@ -124,6 +124,12 @@ def _rows(path: Path, field: str = "measured"):
     return rows, header
 
 
+def _check_columns(names: list[str], at: str) -> None:
+    """A header row names each column once."""
+    if len(set(names)) != len(names):
+        raise ConfigError(f"{at}a column is named twice ({','.join(names)})")
+
+
 def _header(head: list[tuple[int, str, str]], where: str, folder: Path) -> dict[str, Any]:
     """The `# key = value` lines as values; a key given twice is an error, not the last value."""
     out: dict[str, Any] = {}
@@ -150,8 +156,7 @@ def read_measured(path: str | Path) -> tuple[dict[str, Any], np.ndarray, np.ndar
     if missing:
         raise ConfigError(f"{where}line {lineno}: column {', '.join(missing)} missing; the columns must include "
                           f"time_s,hip_height_m (got {','.join(names)})")
-    if len(set(names)) != len(names):
-        raise ConfigError(f"{where}line {lineno}: a column is named twice ({','.join(names)})")
+    _check_columns(names, f"{where}line {lineno}: ")
     it, ih = names.index("time_s"), names.index("hip_height_m")
     samples = []
     for lineno, cells in rows[1:]:
@@ -183,8 +188,7 @@ def _read_csv_manifest(path: Path) -> tuple[list[tuple[Path, dict, str]], dict[s
     if not rows:
         raise ConfigError(f"{where}no header row; a manifest needs the columns file,{','.join(CONFIG_KEYS)}")
     lineno, names = rows[0]
-    if len(set(names)) != len(names):
-        raise ConfigError(f"{where}line {lineno}: a column is named twice ({','.join(names)})")
+    _check_columns(names, f"{where}line {lineno}: ")
     missing = [c for c in ("file", *CONFIG_KEYS) if c not in names]
     if missing:
         raise ConfigError(f"{where}line {lineno}: column {', '.join(missing)} missing; a manifest needs the columns "
