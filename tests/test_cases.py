@@ -208,3 +208,14 @@ def test_two_quadruped_runs_on_one_output_the_second_is_refused(tmp_path):
     assert first.wait(timeout=300) == 0, first.stderr.read()
     assert second.returncode == 2 and "being written by another mjxsweep" in second.stderr, second.stderr
     assert read_cases_file(out)["attrs"]["n_cases"] == 7
+
+
+def test_the_agreement_count_stands_beside_the_all_land_and_all_fail_baselines():
+    from mjxsweep.studies.cases import agreement_line
+
+    paper = [True, False, True, False, True, False, True]  # the paper's seven verdicts: 4 land, 3 fail
+    ours = [True, True, True, True, True, True, False]
+    rows = [{"paper_success": p, "agrees_with_paper": p == o} for p, o in zip(paper, ours)]
+    assert agreement_line(rows) == ("agreement   3 of 7 reported cases agree with the paper (baselines: every case "
+                                    "lands 4 of 7, every case fails 3 of 7)")
+    assert "no case" in agreement_line([{"paper_success": None, "agrees_with_paper": None}])

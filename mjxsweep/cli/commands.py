@@ -29,7 +29,7 @@ from ..studies.boundary import DEFAULT_SPLIT, dry_run as boundary_dry_run, forma
 from ..studies.boundary_plots import plot_boundary_file
 from ..studies.calibration import calibrate_rest_angle
 from ..storage.chunkstore import partial_dir
-from ..studies.cases import format_case_table, load_cases, precision_note, run_cases
+from ..studies.cases import agreement_line, format_case_table, load_cases, precision_note, run_cases
 from ..studies.identify import best_combinations, check_map_axes, load_spec, run_identification, summary
 from ..studies.compare import format_table as format_compare, json_report as compare_json, run_compare, source_mode
 from ..core.config import MODEL_AXES, PRESETS, ConfigError, MjxsweepError, load_toml, parse_spec
@@ -259,6 +259,7 @@ def cmd_quadruped(args: argparse.Namespace) -> int:
                        backend=args.backend)
     print(f"{result['simulator']} on {result['device']}")
     print(format_case_table(result))
+    print(agreement_line(result["rows"]))
     if note := precision_note(case_file, result["simulator"]):
         print(note)
     if result.get("images_note"):

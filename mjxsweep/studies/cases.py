@@ -263,6 +263,19 @@ def format_case_table(result: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
+def agreement_line(rows: list[dict[str, Any]]) -> str:
+    """How many reported cases agree with the paper, beside what a model ignoring the physics would score: one that
+    lands every case, and one that fails every case (a count means little until it beats both)."""
+    reported = [r for r in rows if r["paper_success"] is not None]
+    if not reported:
+        return "agreement   no case of this file has a verdict of the paper's"
+    n = len(reported)
+    agree = sum(bool(r["agrees_with_paper"]) for r in reported)
+    lands = sum(bool(r["paper_success"]) for r in reported)
+    return (f"agreement   {agree} of {n} reported cases agree with the paper (baselines: every case lands {lands} "
+            f"of {n}, every case fails {n - lands} of {n})")
+
+
 CASE_INPUTS = {"k_total": ("Nm/rad", "total knee stiffness per knee (passive + active)"),
                "lam": ("1", "passive fraction of the knee stiffness"),
                "freq_hz": ("Hz", "control rate after rounding the period to whole physics steps"),
