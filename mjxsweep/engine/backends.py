@@ -23,7 +23,7 @@ from .fast_step import FastOptions
 from ..core.grid import FlatGrid
 from ..core.metrics import Accumulators, Criteria
 from .native import NativeBackend, native_model
-from .plan import SweepPlan, plan_history_len
+from .plan import SweepPlan
 from .program_cache import cache_dir as program_cache_dir, compiled_program, model_bytes
 from ..robots import Robot
 from .rollout import ModelOptions, RunOutput, RunParams, RunSpec, rollout, run_metrics
@@ -174,7 +174,7 @@ def make_backend(config: SweepConfig, robot: Robot, plan: SweepPlan, backend: st
     compile; through the on-disk program cache for one device); with several devices the configuration axis is
     sharded over a 1-D mesh ('batch') and the model is replicated. 'native' runs MuJoCo C."""
     kwargs = dict(record=record, snapshot_steps=snapshot_steps)
-    history = plan_history_len(plan.grid, plan.refs)
+    history = plan.history_len
     size = plan.chunks.chunk_size
     traj_shape = jax.ShapeDtypeStruct((MAX_TRAJ_PER_CHUNK,), jnp.int32)
     criteria = Criteria(band_m=jax.ShapeDtypeStruct((size,), jnp.float32),

@@ -11,7 +11,7 @@ from ..core.config import SweepConfig
 from ..core.grid import FlatGrid
 from ..robots import Robot, get_robot
 from .backends import describe_devices, pick_devices, resolve_backend, simulator_name
-from .plan import PLAN_BYTES_PER_CONFIG, bytes_per_config, make_plan, plan_history_len
+from .plan import PLAN_BYTES_PER_CONFIG, bytes_per_config, make_plan
 
 # Measured configuration-steps per second of the leg (BENCHMARKS.md: 2-core CPU; one H100 in 65 536-row chunks),
 # for estimates only.
@@ -87,6 +87,6 @@ def estimate(config: SweepConfig, machine: Machine, *, robot: Robot | str | None
     rows = chunks.n_chunks * chunks.chunk_size
     return Estimate(n_configs=plan.hi - lo, n_runs=plan.n_runs, n_references=plan.n_refs, n_chunks=chunks.n_chunks,
                     chunk_size=chunks.chunk_size, padding_rows=rows - chunks.total_rows,
-                    bytes_per_config=bytes_per_config(config.n_steps, robot, plan_history_len(plan.grid, plan.refs)),
+                    bytes_per_config=bytes_per_config(config.n_steps, robot, plan.history_len),
                     host_bytes=plan.grid.size * PLAN_BYTES_PER_CONFIG,
                     simulation_s=rows * config.n_steps / machine.throughput())

@@ -105,6 +105,11 @@ class SweepPlan:
     ref_of: np.ndarray | None  # (n_configs,) reference of each configuration (None: all use reference 0)
 
     @property
+    def history_len(self) -> int:
+        """The ring-buffer length its chunk program is built with."""
+        return plan_history_len(self.grid, self.refs)
+
+    @property
     def n_refs(self) -> int:
         return 0 if self.refs is None else self.refs.size
 

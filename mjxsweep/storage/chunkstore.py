@@ -68,6 +68,17 @@ def atomic_write(folder: Path, name: str, data: bytes) -> Path:
     return folder / name
 
 
+def new_folder(folder: Path, name: str, data: bytes) -> Path:
+    """`folder` made with its one file `name` in it, appearing whole: built as a hidden sibling and renamed into
+    place (a kill in between leaves only the hidden folder, never a folder without its description)."""
+    fresh = folder.with_name(f".{folder.name}.new{os.getpid()}")
+    shutil.rmtree(fresh, ignore_errors=True)
+    fresh.mkdir(parents=True)
+    atomic_write(fresh, name, data)
+    os.rename(fresh, folder)
+    return folder
+
+
 def npz_bytes(arrays: dict[str, np.ndarray]) -> tuple[bytes, str]:
     buf = io.BytesIO()
     np.savez(buf, **arrays)
@@ -137,11 +148,7 @@ class ChunkStore:
             return
         if resume:
             raise StorageError(f"resume: no partial results {self.dir} to resume from")
-        fresh = self.dir.with_name(f".{self.dir.name}.new{os.getpid()}")  # the folder appears whole, with its meta
-        shutil.rmtree(fresh, ignore_errors=True)
-        fresh.mkdir(parents=True)
-        atomic_write(fresh, META, json.dumps(meta).encode())
-        os.rename(fresh, self.dir)
+        new_folder(self.dir, META, json.dumps(meta).encode())
         self.meta = meta
 
     # ------------------------------------------------------------------------------------------- reading
@@ -320,12 +327,8 @@ def batch_job(out: Path, *, resume: bool, force: bool, what: str) -> Iterator[Ba
                         "a sweep" if (folder / META).exists() else "an older mjxsweep or another program")
                 raise StorageError(f"resume: {folder} holds the partial results of {made}, not of this {what}; "
                                    "resume it with the command that made it, or pass --force to start over")
-        else:  # the folder appears whole, with its job.json (a kill in between leaves only a hidden .new folder)
-            fresh = folder.with_name(f".{folder.name}.new{os.getpid()}")
-            shutil.rmtree(fresh, ignore_errors=True)
-            fresh.mkdir()
-            atomic_write(fresh, JOB, json.dumps(owner).encode())
-            os.rename(fresh, folder)
+        else:
+            new_folder(folder, JOB, json.dumps(owner).encode())
         yield BatchStore(folder)
         shutil.rmtree(folder)
     finally:

@@ -100,6 +100,11 @@ def describe_file(path: Path) -> str:
         check_sealed(path)
     except StorageError:
         return "a damaged or edited mjxsweep file"
+    return _describe_sealed(path)
+
+
+def _describe_sealed(path: Path) -> str:
+    """describe_file for a file whose seal (if any) is already checked: the file is read once."""
     try:
         with h5py.File(path, "r") as fh:
             fmt = fh.attrs.get("format")
@@ -155,10 +160,10 @@ def _merge(paths: list[str | Path], out: Path) -> Path:
     for path in map(Path, paths):
         if not path.is_file():
             raise StorageError(f"merge: {path} does not exist")
-        kind = describe_file(path)
+        kind = describe_file(path)  # checks the seal
         if kind != "an mjxsweep shard file":
             raise StorageError(f"merge: {path} is {kind}, not an mjxsweep shard file")
-        with open_checked(path, "merge") as fh:
+        with reading(path, "merge"), h5py.File(path, "r") as fh:
             cfg = config_from_json(fh.attrs["config"])
             i, n = map(int, str(fh.attrs["shard"]).split("/"))
             if config is None:
@@ -407,12 +412,12 @@ def read_results(path: str | Path) -> dict[str, Any]:
     path = Path(path)
     if not path.is_file():
         raise StorageError(f"file: {path} does not exist")
-    check_sealed(path)  # a damaged file says so, before anything reads it
-    kind = describe_file(path)
+    check_sealed(path)  # a damaged file says so, before anything reads it (and once: the file may be large)
+    kind = _describe_sealed(path)
     if kind != "a finished mjxsweep file":
         hint = "; join shards with `mjxsweep merge`" if "shard" in kind else ""
         raise StorageError(f"file: {path} is {kind}, not a finished mjxsweep sweep{hint}")
-    with open_checked(path) as fh:
+    with reading(path), h5py.File(path, "r") as fh:
         attrs = {k: (v.decode() if isinstance(v, bytes) else v) for k, v in fh.attrs.items()}
         try:
             dims = [STORED.get(a, a) for a in config_from_json(attrs["config"]).dims]
