@@ -95,9 +95,9 @@ def _shared_flags() -> dict[str, argparse.ArgumentParser]:
     """The flags several subcommands share, as argparse parent parsers: each means the same everywhere."""
     device = _flag("--device", choices=("cpu", "gpu"), help="JAX device (default: the GPU when JAX sees one)")
     machine = argparse.ArgumentParser(add_help=False, parents=[device])
-    machine.add_argument("--backend", choices=("auto", "mjx", "native"), default="auto",
-                         help="simulator: MJX (JAX; GPU or CPU; float32 unless JAX_ENABLE_X64=1) or native MuJoCo C "
-                              "(CPU, threads, float64); auto = the fastest measured for the device (native on a CPU, "
+    machine.add_argument("--backend", choices=("auto", "mjx", "native", "pybullet"), default="auto",
+                         help="simulator: MJX (JAX; GPU or CPU; float32 unless JAX_ENABLE_X64=1), native MuJoCo C "
+                              "(CPU, threads, float64) or pybullet (the paper's engine; CPU; the bench extra); auto = the fastest measured for the device (native on a CPU, "
                               "mjx on a GPU)")
     return {
         "device": device, "machine": machine,

@@ -1,6 +1,7 @@
-"""The two backends of the engine behind one signature: host preparation of a robot for a config, the traced
+"""The three backends of the engine behind one signature: host preparation of a robot for a config, the traced
 parameters of a flat batch, and `make_backend` -> `Backend(run, summarize, ...)`: MJX (a compiled jit(vmap(rollout))
-and its on-device summary, through the program cache, sharded over devices) or MuJoCo C (native.py)."""
+and its on-device summary, through the program cache, sharded over devices), MuJoCo C (native.py) or
+PyBullet (pybullet_backend.py, the paper's engine)."""
 
 from __future__ import annotations
 
@@ -22,13 +23,15 @@ from ..core.controller import ControlParams
 from .fast_step import FastOptions
 from ..core.grid import FlatGrid
 from ..core.metrics import Accumulators, Criteria
+from .pybullet_backend import PyBulletBackend, available as pybullet_available, require as require_pybullet, \
+    version as pybullet_version
 from .native import NativeBackend, native_model
 from .plan import SweepPlan
 from .program_cache import cache_dir as program_cache_dir, compiled_program, model_bytes
 from ..robots import Robot
 from .rollout import ModelOptions, RunOutput, RunParams, RunSpec, rollout, run_metrics
 
-BACKENDS = ("mjx", "native")
+BACKENDS = ("mjx", "native", "pybullet")
 MAX_TRAJ_PER_CHUNK = 64  # static number of trajectory rows a chunk can return
 TRAJ_STRIDE = 10  # kept trajectories are decimated to every 10th physics step
 PYTREES = (RunParams, ControlParams, ModelOptions, RunOutput, Accumulators, Criteria)  # for the program cache's serialisation
@@ -140,8 +143,10 @@ def resolve_backend(name: str | None, device: jax.Device) -> str:
         return "native" if device.platform == "cpu" else "mjx"
     if name not in BACKENDS:
         raise ConfigError(f"backend: {name!r} is not one of {', '.join(BACKENDS)}, auto")
-    if name == "native" and device.platform != "cpu":
-        raise ConfigError("backend: 'native' (MuJoCo C) runs on the CPU; use --device cpu or --backend mjx")
+    if name in ("native", "pybullet") and device.platform != "cpu":
+        raise ConfigError(f"backend: {name!r} ({simulator_name(name)}) runs on the CPU; use --device cpu or --backend mjx")
+    if name == "pybullet":
+        require_pybullet()
     return name
 
 
@@ -149,6 +154,8 @@ def simulator_name(backend: str) -> str:
     """The simulator and its precision, as reports name it: MuJoCo C is float64; MJX runs in JAX's float type."""
     if backend == "native":
         return "MuJoCo C (float64)"
+    if backend == "pybullet":
+        return f"PyBullet {pybullet_version()} (float64)" if pybullet_available() else "PyBullet (float64)"
     return f"MJX ({'float64' if jax.config.jax_enable_x64 else 'float32'})"
 
 
@@ -186,6 +193,11 @@ def make_backend(config: SweepConfig, robot: Robot, plan: SweepPlan, backend: st
         native = NativeBackend(sim.mj_model, sim.qpos0, sim.spec)
         summarize = functools.partial(summarize_chunk, spec=sim.spec, stride=stride)
         return Backend(native, summarize, sim.spec, sim.mj_model, pads=False)
+    if backend == "pybullet":
+        sim = prepare(config, robot, history, "cpu", **kwargs)
+        bullet = PyBulletBackend(sim.mj_model, sim.qpos0, sim.spec)
+        summarize = functools.partial(summarize_chunk, spec=sim.spec, stride=stride)
+        return Backend(bullet, summarize, sim.spec, sim.mj_model, pads=False)
     sim = prepare(config, robot, history, devices[0].platform, **kwargs)
     mj_data = mujoco.MjData(sim.mj_model)
     mj_data.qpos[:] = sim.qpos0

@@ -15,12 +15,14 @@ from .plan import PLAN_BYTES_PER_CONFIG, bytes_per_config, make_plan
 
 # Measured configuration-steps per second of the leg (BENCHMARKS.md: 2-core CPU; one H100 in 65 536-row chunks),
 # for estimates only.
-ESTIMATED_THROUGHPUT = {("cpu", "native"): 2.9e5, ("cpu", "mjx"): 2.6e5, ("gpu", "mjx"): 9.8e7}
+ESTIMATED_THROUGHPUT = {("cpu", "native"): 2.9e5, ("cpu", "mjx"): 2.6e5, ("cpu", "pybullet"): 2.5e4,
+                        ("gpu", "mjx"): 9.8e7}
 
 
 @dataclasses.dataclass(frozen=True)
 class Machine:
-    """The devices of one platform a batch is sharded over and the backend that runs it ('mjx' or 'native')."""
+    """The devices of one platform a batch is sharded over and the backend that runs it ('mjx', 'native' or
+    'pybullet')."""
 
     devices: tuple[jax.Device, ...]
     backend: str
@@ -52,7 +54,8 @@ class Machine:
 
 def select(device: str | None = None, backend: str | None = "auto", n_devices: int | None = None) -> Machine:
     """device: 'cpu', 'gpu' or None (JAX's default: the GPUs when visible); n_devices: the first n (default all);
-    backend: 'mjx', 'native' (MuJoCo C, CPU only) or 'auto' (the fastest measured for the device: native on a CPU,
+    backend: 'mjx', 'native' (MuJoCo C, CPU only), 'pybullet' (the paper's engine; CPU only; the bench extra) or
+    'auto' (the fastest measured for the device: native on a CPU,
     MJX on a GPU). Bad values raise ConfigError naming the field."""
     devs = pick_devices(device, n_devices)
     return Machine(devices=tuple(devs), backend=resolve_backend(backend, devs[0]))

@@ -162,6 +162,16 @@ class Robot:
         """Boolean metrics named in `failure_rules`, from the run's metrics and the `thresholds` (traced)."""
         return {}
 
+    def margins(self, layout: Layout, metrics: dict[str, np.ndarray], config: SweepConfig) -> dict[str, np.ndarray]:
+        """How far each verdict rule passes (> 0) or fails (< 0), on the host: {`margin_*`: array}. The leg's two
+        rules: settled before the limit, and high enough at the end."""
+        return {"margin_settling_s": config.max_settling_s - np.asarray(metrics["settling_time_s"], np.float64),
+                "margin_final_height_m": np.asarray(metrics["final_height_m"], np.float64) - config.min_final_height_m}
+
+    MARGIN_UNITS: ClassVar[dict[str, tuple[str, str]]] = {
+        "margin_settling_s": ("s", "max_settling_s minus the settling time (> 0: settled in time; -inf: never)"),
+        "margin_final_height_m": ("m", "final height minus min_final_height_m (> 0: high enough)")}
+
     def threshold_values(self, config: SweepConfig) -> dict[str, float]:
         """The config's value of each of the robot's thresholds (its default where the config has none)."""
         given = config.thresholds

@@ -8,6 +8,7 @@ import dataclasses
 import jax
 import jax.numpy as jnp
 import mujoco
+import numpy as np
 
 from ..core.config import Threshold
 from ..core.metrics import Status
@@ -94,6 +95,21 @@ class Quadruped(Robot):
         clearance = qpos[b + 2] - jnp.sum(jnp.abs(r2) * jnp.asarray(layout.base_half_size_m, qpos.dtype))
         return {"pitch_deg": pitch, "roll_deg": roll, "tilt_deg": jnp.maximum(jnp.abs(pitch), jnp.abs(roll)),
                 "knee_deg": jnp.degrees(jnp.max(qpos[jnp.asarray(layout.knee_qpos)])), "clearance_m": clearance}
+
+    MARGIN_UNITS = {**Robot.MARGIN_UNITS,
+                    "margin_tilt_deg": ("deg", "max_final_tilt_deg minus final_tilt_deg (> 0: upright)"),
+                    "margin_knee_deg": ("deg", "the folded-knee line (range limit minus knee_limit_margin_deg) minus "
+                                        "final_knee_deg (> 0: not folded)"),
+                    "margin_base_clearance_m": ("m", "min_base_clearance_m minus base_contact_clearance_m (> 0: the "
+                                                "base never reached the floor)")}
+
+    def margins(self, layout, metrics, config):
+        t = self.threshold_values(config)
+        f = lambda k: np.asarray(metrics[k], np.float64)
+        return {**super().margins(layout, metrics, config),
+                "margin_tilt_deg": t["max_final_tilt_deg"] - f("final_tilt_deg"),
+                "margin_knee_deg": np.degrees(layout.knee_range_rad[1]) - t["knee_limit_margin_deg"] - f("final_knee_deg"),
+                "margin_base_clearance_m": f("min_base_clearance_m") - t["base_contact_clearance_m"]}
 
     def failures(self, layout, metrics, thresholds):
         knee_limit = jnp.degrees(layout.knee_range_rad[1]) - thresholds["knee_limit_margin_deg"]

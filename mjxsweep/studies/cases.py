@@ -212,6 +212,8 @@ def run_cases(case_file: CaseFile | str | os.PathLike | None = None,
         started, t0 = now(), time.perf_counter()
         res = simulate_cases(case_file, machine=machine)
         metrics = res["metrics"]
+        robot = get_robot(case_file.config.robot)
+        res["margins"] = robot.margins(robot.layout(res["mj_model"]), metrics, case_file.config)
         numbers = np.array([c.case for c in case_file.cases], np.int64)
         paper = np.array([_tri(c.paper_success) for c in case_file.cases], np.int8)
         agrees = np.where(paper < 0, -1, (paper == metrics["viable"].astype(np.int8)).astype(np.int8)).astype(np.int8)
@@ -228,10 +230,12 @@ def run_cases(case_file: CaseFile | str | os.PathLike | None = None,
     rows = []
     for i, c in enumerate(case_file.cases):
         row = dataclasses.asdict(c) | {k: v[i].item() for k, v in metrics.items()}
+        row |= {k: float(v[i]) for k, v in res["margins"].items()}
         row["status_name"] = STATUS_TABLE[int(metrics["status"][i])]
         row["agrees_with_paper"] = None if agrees[i] < 0 else bool(agrees[i])
         rows.append(row)
-    return {"path": str(out), "rows": rows, "metrics": metrics, "timings": res["timings"], "device": res["device"],
+    return {"path": str(out), "rows": rows, "metrics": metrics, "margins": res["margins"], "timings": res["timings"],
+            "device": res["device"],
             "simulator": res["simulator"], "figures": [str(p) for p in figures],
             "images": [str(p) for p in image_paths], "images_note": note, "case_file": case_file}
 
@@ -247,19 +251,25 @@ def precision_note(case_file: CaseFile, simulator: str) -> str:
 
 
 def format_case_table(result: dict[str, Any]) -> str:
-    """The verdict table of `run_cases` as Markdown (one row per case)."""
-    head = ("| case | K_total | λ | Hz | delay ms | drop m | ours | paper | agree | status | final h m | settle s "
-            "| peak pitch ° | peak roll ° | peak knee ° | base-floor | peak GRF N |")
+    """The verdict table of `run_cases` as Markdown (one row per case): each rule's value with its margin (> 0:
+    passes by that much, < 0: fails by that much)."""
+    head = ("| case | λ | Hz | delay ms | drop m | ours | paper | agree | status | settle s (margin) "
+            "| final h m (margin) | final tilt ° (margin) | final knee ° (margin) | base clearance m (margin) |")
     lines = [head, "|" + " --- |" * (head.count("|") - 1)]
     verdict = lambda v: "success" if v else "failure"
+    pair = lambda value, margin, fmt: (f"{value:{fmt}} ({margin:+{fmt}})" if np.isfinite(value) else
+                                       f"never ({margin:+{fmt}})" if np.isfinite(margin) else "never")
     for r in result["rows"]:
         paper = "—" if r["paper_success"] is None else verdict(r["paper_success"])
         agree = "—" if r["agrees_with_paper"] is None else ("yes" if r["agrees_with_paper"] else "**no**")
-        lines.append(f"| {r['case']} | {r['k_total']:.4f} | {r['lam']:.2f} | {r['freq_hz']:g} | {r['delay_ms']:g} "
-                     f"| {r['drop_height_m']:g} | {verdict(r['viable'])} | {paper} | {agree} | {r['status_name']} "
-                     f"| {r['final_height_m']:.3f} | {r['settling_time_s']:.2f} | {r['peak_pitch_deg']:.1f} "
-                     f"| {r['peak_roll_deg']:.1f} | {r['peak_knee_deg']:.1f} | {'yes' if r['base_floor_contact'] else 'no'} "
-                     f"| {r['peak_grf_n']:.0f} |")
+        cells = [pair(r["settling_time_s"], r["margin_settling_s"], ".2f"),
+                 pair(r["final_height_m"], r["margin_final_height_m"], ".3f")]
+        if "margin_tilt_deg" in r:
+            cells += [pair(r["final_tilt_deg"], r["margin_tilt_deg"], ".1f"),
+                      pair(r["final_knee_deg"], r["margin_knee_deg"], ".1f"),
+                      pair(r["min_base_clearance_m"], r["margin_base_clearance_m"], ".3f")]
+        lines.append(f"| {r['case']} | {r['lam']:.2f} | {r['freq_hz']:g} | {r['delay_ms']:g} | {r['drop_height_m']:g} "
+                     f"| {verdict(r['viable'])} | {paper} | {agree} | {r['status_name']} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
 
@@ -301,6 +311,7 @@ def write_cases_file(path: Path, case_file: CaseFile, res: dict[str, Any], paper
             *[(k, v, *CASE_INPUTS[k]) for k, v in inputs.items()],
             ("paper_success", paper, "1", "the paper's verdict: 1 success, 0 failure, -1 not reported"),
             ("agrees_with_paper", agrees, "1", "our verdict (viable) equals the paper's: 1 yes, 0 no, -1 not reported"),
+            *[(k, v, *get_robot(case_file.config.robot).MARGIN_UNITS[k]) for k, v in res.get("margins", {}).items()],
         ]:
             write_labelled(fh, name, data, [case_scale], units, desc,
                            attrs={"codes": codes} if name in ("paper_success", "agrees_with_paper") else None)
