@@ -35,9 +35,17 @@ def main(argv=None) -> int:
         saved = json.load(fh)
     path = Path(args.spec or saved["spec"])
     ident = load_spec(path if path.is_file() else Path("benchmarks") / path.name)  # a run on another machine
-    spec = PathSpec(ident, saved["from_case"], saved["to_case"], len(saved["s"]), tuple(saved["heights_m"]),
-                    tuple(saved["duties"]))
-    viable = np.asarray(saved["viable"], bool).reshape(saved["shape"])
+    axes = saved["axes"]
+    if isinstance(axes, dict):
+        spec = PathSpec(ident, saved["from_case"], saved["to_case"], len(axes["s"]), tuple(axes["height_m"]),
+                        tuple(axes["duty"]), tuple(axes["knee_rest_deg"]), tuple(axes["torque_limit_nm"]),
+                        tuple(axes["reference"]))
+        viable = np.asarray(saved["viable"], bool).reshape(saved["shape"])
+    else:  # a file of the first version: no q_d, torque-limit or reference axes
+        spec = PathSpec(ident, saved["from_case"], saved["to_case"], len(saved["s"]), tuple(saved["heights_m"]),
+                        tuple(saved["duties"]))
+        shape = list(saved["shape"])
+        viable = np.asarray(saved["viable"], bool).reshape(shape[:2] + [1, 1, 1] + shape[2:])
     heights = list(spec.heights_m)
     lands_b = viable[..., heights.index(spec.case(spec.to_case).drop_height_m), -1]
     pick = lands_b if args.all_landing else lands_b & ~viable[..., :, 0].all(axis=-1)

@@ -51,7 +51,7 @@ def test_a_robot_owns_its_thresholds():
 
 
 def test_select_and_saveat_refuse_bad_values_naming_the_field():
-    with pytest.raises(ConfigError, match="backend: 'fast' is not one of mjx, native, auto"):
+    with pytest.raises(ConfigError, match="backend: 'fast' is not one of mjx, native, pybullet, auto"):
         mjxsweep.select(backend="fast")
     with pytest.raises(ConfigError, match="n_devices: 9 is out of range"):
         mjxsweep.select(device="cpu", n_devices=9)

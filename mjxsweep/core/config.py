@@ -219,12 +219,14 @@ PRESETS: dict[str, dict[str, Any]] = {
     },
     # 'hardware': the paper's hardware grid (its section "Hardware experiments"): λ 0, 0.37, 0.67, 1 × delays 0, 10,
     # 20, 30, 50 ms × 10, 100, 1000 Hz = 60 configurations; every delay and period is a whole number of 1 ms steps
-    # (nothing rounds). The paper gives no duty cycle for the hardware, so DC 100 % (plain sample-and-hold).
+    # (nothing rounds). The paper gives no duty cycle for the hardware, so DC 100 % (plain sample-and-hold). Its
+    # spring is the hardware's, which the paper calls one-directional (a tendon that extends the knee): one-way.
     "hardware": {
         "lam": (0.0, 0.37, 0.67, 1.0),
         "delay_ms": (0.0, 10.0, 20.0, 30.0, 50.0),
         "freq_hz": (10.0, 100.0, 1000.0),
         "duty": (1.0,),
+        "spring_one_way": (1.0,),
     },
 }
 # flat key -> its field, and the group that holds it (the order of to_dict)
