@@ -4,7 +4,7 @@
 #   bash benchmarks/gpu_case_path.sh OUT_DIR            # benchmarks/consistency_gpu.toml, 64 800 drops of 10 s
 #   bash benchmarks/gpu_case_path.sh OUT_DIR options    # benchmarks/consistency_gpu_options.toml with q_d 20,
 #     24.13, 28 deg, torque limits 2.7 and 5.4 Nm, heights at the base or the feet, duty 1 and 0.1, 3 points and
-#     two deflection rules: 62 208 drops of 10 s
+#     two deflection rules: 41 472 drops of 10 s
 set -uo pipefail
 out=${1:?usage: gpu_case_path.sh OUT_DIR [options]}
 mkdir -p "$out"
