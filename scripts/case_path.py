@@ -20,8 +20,15 @@ import numpy as np
 
 from mjxsweep.core.config import ConfigError
 from mjxsweep.storage import write_bytes_atomic
-from mjxsweep.studies.consistency import (KEPT, PathSpec, check_path, deflection_rule, format_path, path_consistency,
-                                          summarize_path)
+from mjxsweep.studies.consistency import (
+    KEPT,
+    PathSpec,
+    check_path,
+    deflection_rule,
+    format_path,
+    path_consistency,
+    summarize_path,
+)
 from mjxsweep.studies.identify import load_spec
 
 

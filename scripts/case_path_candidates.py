@@ -30,6 +30,8 @@ def main(argv=None) -> int:
                    "also fail case 6 somewhere")
     p.add_argument("--then", default=None, help="rerun the best models (most agreeing cases) on this backend too, "
                    "e.g. pybullet")
+    p.add_argument("--neighbours", action="store_true", help="also run every neighbour of the best models (one "
+                   "step along one axis of the family) on the first backend: is the best a knife edge?")
     args = p.parse_args(argv)
     with open(args.json) as fh:
         saved = json.load(fh)
@@ -54,8 +56,18 @@ def main(argv=None) -> int:
     print(f"{len(models)} models from {args.json} ({check['n_b_without_a_any']} land case {spec.to_case} and fail "
           f"case {spec.from_case} somewhere)")
     r = report(spec, models, args.backend)
+    best = [m for m, n in zip(models, r["n_agree_free"]) if n == r["n_agree_free"].max(initial=0)]
+    if args.neighbours and best:
+        names = list(spec.axes)[:-2]
+        near = sorted({idx[:k] + (idx[k] + d,) + idx[k + 1:] for idx in best for k in range(len(names))
+                       for d in (-1, 1) if 0 <= idx[k] + d < spec.shape[k]} - set(best))
+        print(f"\nthe {len(near)} neighbours of the {len(best)} best (one step along one axis), on {args.backend}:")
+        rn = report(spec, near, args.backend)
+        for idx in best:
+            steps = [(names[k], rn["n_agree_free"][near.index(n)]) for k in range(len(names)) for d in (-1, 1)
+                     if (n := idx[:k] + (idx[k] + d,) + idx[k + 1:]) in near]
+            print(f"neighbours of [{describe_model(spec, idx)}]: " + ", ".join(f"{a} {n}" for a, n in steps))
     if args.then:
-        best = [m for m, n in zip(models, r["n_agree_free"]) if n == r["n_agree_free"].max(initial=0)]
         print(f"\nthe {len(best)} best, again on {args.then}:")
         report(spec, best, args.then)
     return 0

@@ -4,8 +4,15 @@ import numpy as np
 import pytest
 
 from mjxsweep.core.config import ConfigError
-from mjxsweep.studies.consistency import (PathSpec, candidate_cases, check_path, deflection_rule, format_path,
-                                          path_consistency, summarize_path)
+from mjxsweep.studies.consistency import (
+    PathSpec,
+    candidate_cases,
+    check_path,
+    deflection_rule,
+    format_path,
+    path_consistency,
+    summarize_path,
+)
 from mjxsweep.studies.identify import load_spec
 
 

@@ -34,12 +34,12 @@ from typing import Any
 
 import numpy as np
 
-from .cases import QuadCase
-from .identify import UNSTATED_DROP_CASES, IdentSpec, quad_config
 from ..core.config import MODEL_AXES, ConfigError
 from ..core.grid import points
 from ..engine import run, select
 from ..robots import get_robot, robot_config
+from .cases import QuadCase
+from .identify import UNSTATED_DROP_CASES, IdentSpec, quad_config
 
 REFERENCES = ("base", "feet")
 BATCH_AXES = ("model", "criterion", "knee_rest_deg", "torque_limit_nm", "reference")  # one engine batch each
