@@ -209,7 +209,7 @@ def format_path(spec: PathSpec, r: dict[str, Any], rules: dict[str, dict[str, An
              f"models      {r['n_models']} (MJCF variants x criteria x q_d x torque limit x reference x options x duty)",
              f"monotone    {r['n_monotone']} of {r['n_paths']} paths (model x height) never turn from failure to "
              "landing as the delay and the delayed gain grow (" + ", ".join(
-                 f"{h:g} m: {n}" for h, n in r["monotone_by_height"].items()) + ")",
+                 f"{float(h):g} m: {n}" for h, n in r["monotone_by_height"].items()) + ")",
              f"case {b}      lands (as stated, {r['to_height_m']:g} m) under {r['n_land_b']} of {r['n_models']} models"]
     if "n_b_without_a_stated" in r:
         lines.append(f"case {a}      fails at its case-file height {r['from_height_m']:g} m under {r['n_fail_a_stated']}; "
@@ -221,9 +221,12 @@ def format_path(spec: PathSpec, r: dict[str, Any], rules: dict[str, dict[str, An
         lines.append(f"rule        {name}: case {b} lands while case {a} fails at some height under "
                      f"{rr['n_b_without_a_any']} of {rr['n_models']} (duty free per case: "
                      f"{rr['n_b_without_a_free_duty']})")
-    if r["n_b_without_a_free_duty"] == 0:
-        lines.append(f"result      every model of this family that lands case {b} also lands case {a} at every height "
-                     f"and duty given: the paper's \"{a} fails, {b} lands\" does not hold in it")
+    if r["n_b_without_a_any"] == 0:
+        lines.append(f"result      with one duty for both cases, every model of this family that lands case {b} also "
+                     f"lands case {a} at every height given: the paper's \"{a} fails, {b} lands\" does not hold in it")
+        lines.append(f"            with a duty of its own per case it holds under {r['n_b_without_a_free_duty']} of "
+                     f"{r['n_models_free_duty']} models" if r["n_b_without_a_free_duty"] else
+                     "            nor with a duty of its own per case")
     else:
         lines.append(f"result      {r['n_b_without_a_any']} models land case {b} and fail case {a}; the first:")
         lines += [f"            {describe_model(spec, idx)}" for idx in r["counterexamples"][:5]]
