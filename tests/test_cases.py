@@ -5,6 +5,7 @@ import json
 import tomllib
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from mjxsweep.studies import cases
@@ -48,6 +49,30 @@ def test_cases_file_figures_and_images(run, mjx_run):
         assert [Path(p).name for p in run["images"][:2]] == ["quadruped_case101_t0.png", "quadruped_case101_t1.5.png"]
         assert all(Path(p).is_file() for p in run["images"]) and len(run["images"]) == 6
     assert [r["agrees_with_paper"] for r in run["rows"]] == [None, None, None]
+
+
+def test_every_case_has_its_margin_to_each_threshold_in_the_table_and_the_file(run):
+    """margin_* per case and rule, in the rows, the table and the file: > 0 for each rule a viable case passes, and
+    < 0 (or -inf) for the rule its failure status names."""
+    from mjxsweep.studies.cases import format_case_table
+
+    names = ("margin_settling_s", "margin_final_height_m", "margin_tilt_deg", "margin_knee_deg",
+             "margin_base_clearance_m")
+    data = read_cases_file(run["path"])["data"]
+    rule = {"not_settled": "margin_settling_s", "fell": "margin_final_height_m", "tipped": "margin_tilt_deg",
+            "knee_at_limit": "margin_knee_deg", "base_contact": "margin_base_clearance_m"}
+    for i, row in enumerate(run["rows"]):
+        for k in names:
+            assert row[k] == pytest.approx(float(data[k][i]), nan_ok=True)
+        if row["viable"]:
+            assert all(row[k] > 0 for k in names), row
+        else:
+            assert row[rule[row["status_name"]]] <= 0, row
+    limit = run["case_file"].config.max_settling_s
+    assert all(r["margin_settling_s"] == pytest.approx(limit - r["settling_time_s"]) for r in run["rows"]
+               if np.isfinite(r["settling_time_s"]))
+    table = format_case_table(run)
+    assert "(margin)" in table and f"{run['rows'][0]['margin_final_height_m']:+.3f}" in table
 
 
 def test_cases_on_mujoco_c_name_their_simulator(run):
