@@ -19,10 +19,12 @@ from pathlib import Path
 from mjxsweep.studies.cases import agreement_line, load_cases, run_cases
 
 RULE = {"not_settled": "margin_settling_s", "fell": "margin_final_height_m", "tipped": "margin_tilt_deg",
-        "knee_at_limit": "margin_knee_deg", "base_contact": "margin_base_clearance_m"}
+        "knee_at_limit": "margin_knee_deg", "base_contact": "margin_base_clearance_m",
+        "deflected": "margin_peak_knee_deg"}
 SCALE = {"margin_settling_s": (5.0, "s", "settle"), "margin_final_height_m": (0.1, "m", "height"),
          "margin_tilt_deg": (10.0, "°", "tilt"), "margin_knee_deg": (10.0, "°", "knee"),
-         "margin_base_clearance_m": (0.1, "m", "clearance")}
+         "margin_base_clearance_m": (0.1, "m", "clearance"), "margin_peak_knee_deg": (10.0, "°", "peak knee"),
+         "margin_min_base_m": (0.1, "m", "lowest base")}
 
 
 def deciding(row: dict) -> str:

@@ -57,10 +57,11 @@ def test_every_case_has_its_margin_to_each_threshold_in_the_table_and_the_file(r
     from mjxsweep.studies.cases import format_case_table
 
     names = ("margin_settling_s", "margin_final_height_m", "margin_tilt_deg", "margin_knee_deg",
-             "margin_base_clearance_m")
+             "margin_base_clearance_m", "margin_peak_knee_deg", "margin_min_base_m")
     data = read_cases_file(run["path"])["data"]
     rule = {"not_settled": "margin_settling_s", "fell": "margin_final_height_m", "tipped": "margin_tilt_deg",
             "knee_at_limit": "margin_knee_deg", "base_contact": "margin_base_clearance_m"}
+    assert "peak knee" not in format_case_table(run)  # the deflection rule is off by default
     for i, row in enumerate(run["rows"]):
         for k in names:
             assert row[k] == pytest.approx(float(data[k][i]), nan_ok=True)
@@ -244,3 +245,21 @@ def test_the_agreement_count_stands_beside_the_all_land_and_all_fail_baselines()
     assert agreement_line(rows) == ("agreement   3 of 7 reported cases agree with the paper (baselines: every case "
                                     "lands 4 of 7, every case fails 3 of 7)")
     assert "no case" in agreement_line([{"paper_success": None, "agrees_with_paper": None}])
+
+
+def test_the_deflection_rule_turns_a_deep_landing_into_a_failure(quad_case_file, tmp_path):
+    """max_peak_knee_deg / min_base_height_m (off by default): a case file that sets them fails, with status
+    'deflected', every case that flexes a knee or lowers the base beyond them, and its table shows their margins."""
+    from mjxsweep.studies.cases import format_case_table, parse_cases, run_cases
+
+    raw = quad_case_file.to_dict()
+    base = run_cases(quad_case_file, tmp_path / "a.h5", images=False, backend="native")
+    peak = min(r["peak_knee_deg"] for r in base["rows"])
+    strict = parse_cases({"settings": {k: v for k, v in raw["settings"].items() if k != "model"},
+                          "criteria": raw["criteria"] | {"max_peak_knee_deg": peak - 1.0},
+                          "case": [{k: v for k, v in c.items() if v is not None} for c in raw["cases"]]})
+    res = run_cases(strict, tmp_path / "b.h5", images=False, backend="native")
+    for before, after in zip(base["rows"], res["rows"]):
+        assert not after["viable"] and after["margin_peak_knee_deg"] < 0
+        assert after["status_name"] == "deflected" or not before["viable"]
+    assert "peak knee ° (margin)" in format_case_table(res)

@@ -23,10 +23,11 @@ class Status(enum.IntEnum):
     BASE_CONTACT = 4  # robots with a base: it touched the floor at some time
     TIPPED = 5  # robots with a base: |pitch| or |roll| over the final window above the limit
     KNEE_AT_LIMIT = 6  # a knee within the margin of its range limit over the final window (a folded leg)
+    DEFLECTED = 7  # robots with a deflection rule: a knee flexed too far, or the base too low, at some time
 
 
 PRECEDENCE = (Status.DIVERGED, Status.BASE_CONTACT, Status.FELL, Status.TIPPED, Status.KNEE_AT_LIMIT,
-              Status.NOT_SETTLED)
+              Status.DEFLECTED, Status.NOT_SETTLED)
 STATUS_TABLE = {s.value: s.name.lower() for s in Status}
 
 # name -> (units, description), in the order they are written to files; a robot's extras follow these
@@ -44,7 +45,7 @@ METRICS = {
     "saturation_fraction": ("1", "share of motor-on knee steps whose command exceeded the torque bound"),
     "diverged_at_s": ("s", "time at which the run diverged and was frozen (nan: never)"),
     "status": ("1",
-               "0 ok, 1 not settled, 2 fell, 3 diverged, 4 base-floor contact, 5 tipped, 6 knee at limit"),
+               "0 ok, 1 not settled, 2 fell, 3 diverged, 4 base-floor contact, 5 tipped, 6 knee at limit, 7 deflected"),
     "viable": ("1", "status == ok: settled in time, high enough, and no rule of the robot failed"),
 }
 

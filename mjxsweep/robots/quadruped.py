@@ -56,6 +56,8 @@ class Quadruped(Robot):
         Failure("tipped", Status.TIPPED, "final_tilt_deg above max_final_tilt_deg"),
         Failure("knee_at_limit", Status.KNEE_AT_LIMIT,
                 "a knee within knee_limit_margin_deg of its range limit over the final window"),
+        Failure("deflected", Status.DEFLECTED, "a knee flexed beyond max_peak_knee_deg, or the base below "
+                "min_base_height_m, at some time (too much deflection; off by default)"),
     )
     thresholds = {
         "base_contact_clearance_m": Threshold(0.0, -1.0, 1.0, "-1 .. 1 m", "the base box's lowest corner at or below "
@@ -64,6 +66,10 @@ class Quadruped(Robot):
                                            "over the final window = folded"),
         "max_final_tilt_deg": Threshold(10.0, 0.0, 180.0, "0 .. 180 degrees", "|pitch|, |roll| over the final window "
                                         "at most this"),
+        "max_peak_knee_deg": Threshold(180.0, 0.0, 180.0, "0 .. 180 degrees", "a knee flexed beyond this at any time "
+                                       "= too much deflection (180: off)"),
+        "min_base_height_m": Threshold(-1.0, -1.0, 10.0, "-1 .. 10 m", "the base below this at any time = too much "
+                                       "deflection (-1: off)"),
     }
     working_set_bytes = 32 * 1024
     cpu_chunk = 1024
@@ -101,7 +107,9 @@ class Quadruped(Robot):
                     "margin_knee_deg": ("deg", "the folded-knee line (range limit minus knee_limit_margin_deg) minus "
                                         "final_knee_deg (> 0: not folded)"),
                     "margin_base_clearance_m": ("m", "min_base_clearance_m minus base_contact_clearance_m (> 0: the "
-                                                "base never reached the floor)")}
+                                                "base never reached the floor)"),
+                    "margin_peak_knee_deg": ("deg", "max_peak_knee_deg minus peak_knee_deg (> 0: not deflected)"),
+                    "margin_min_base_m": ("m", "min_height_m minus min_base_height_m (> 0: not deflected)")}
 
     def margins(self, layout, metrics, config):
         t = self.threshold_values(config)
@@ -109,10 +117,14 @@ class Quadruped(Robot):
         return {**super().margins(layout, metrics, config),
                 "margin_tilt_deg": t["max_final_tilt_deg"] - f("final_tilt_deg"),
                 "margin_knee_deg": np.degrees(layout.knee_range_rad[1]) - t["knee_limit_margin_deg"] - f("final_knee_deg"),
-                "margin_base_clearance_m": f("min_base_clearance_m") - t["base_contact_clearance_m"]}
+                "margin_base_clearance_m": f("min_base_clearance_m") - t["base_contact_clearance_m"],
+                "margin_peak_knee_deg": t["max_peak_knee_deg"] - f("peak_knee_deg"),
+                "margin_min_base_m": f("min_height_m") - t["min_base_height_m"]}
 
     def failures(self, layout, metrics, thresholds):
         knee_limit = jnp.degrees(layout.knee_range_rad[1]) - thresholds["knee_limit_margin_deg"]
         return {"base_floor_contact": metrics["min_base_clearance_m"] <= thresholds["base_contact_clearance_m"],
                 "tipped": metrics["final_tilt_deg"] > thresholds["max_final_tilt_deg"],
-                "knee_at_limit": metrics["final_knee_deg"] >= knee_limit}
+                "knee_at_limit": metrics["final_knee_deg"] >= knee_limit,
+                "deflected": (metrics["peak_knee_deg"] > thresholds["max_peak_knee_deg"])
+                | (metrics["min_height_m"] < thresholds["min_base_height_m"])}

@@ -252,9 +252,13 @@ def precision_note(case_file: CaseFile, simulator: str) -> str:
 
 def format_case_table(result: dict[str, Any]) -> str:
     """The verdict table of `run_cases` as Markdown (one row per case): each rule's value with its margin (> 0:
-    passes by that much, < 0: fails by that much)."""
+    passes by that much, < 0: fails by that much); the deflection rule's columns only when the case file sets it."""
+    cfg = result["case_file"].config
+    t = get_robot(cfg.robot).threshold_values(cfg)
+    deflection = t.get("max_peak_knee_deg", 180.0) < 180.0 or t.get("min_base_height_m", -1.0) > -1.0  # the rule is on
     head = ("| case | λ | Hz | delay ms | drop m | ours | paper | agree | status | settle s (margin) "
-            "| final h m (margin) | final tilt ° (margin) | final knee ° (margin) | base clearance m (margin) |")
+            "| final h m (margin) | final tilt ° (margin) | final knee ° (margin) | base clearance m (margin) |"
+            + (" peak knee ° (margin) | lowest base m (margin) |" if deflection else ""))
     lines = [head, "|" + " --- |" * (head.count("|") - 1)]
     verdict = lambda v: "success" if v else "failure"
     pair = lambda value, margin, fmt: (f"{value:{fmt}} ({margin:+{fmt}})" if np.isfinite(value) else
@@ -268,6 +272,9 @@ def format_case_table(result: dict[str, Any]) -> str:
             cells += [pair(r["final_tilt_deg"], r["margin_tilt_deg"], ".1f"),
                       pair(r["final_knee_deg"], r["margin_knee_deg"], ".1f"),
                       pair(r["min_base_clearance_m"], r["margin_base_clearance_m"], ".3f")]
+        if deflection:
+            cells += [pair(r["peak_knee_deg"], r["margin_peak_knee_deg"], ".1f"),
+                      pair(r["min_height_m"], r["margin_min_base_m"], ".3f")]
         lines.append(f"| {r['case']} | {r['lam']:.2f} | {r['freq_hz']:g} | {r['delay_ms']:g} | {r['drop_height_m']:g} "
                      f"| {verdict(r['viable'])} | {paper} | {agree} | {r['status_name']} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
