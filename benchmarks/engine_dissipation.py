@@ -47,7 +47,7 @@ def main() -> None:
                                "duration_s": 2.0, "model": str(path)})
             for backend in ("native", "pybullet") if name == "leg.xml" else ("native",):
                 r = run(cfg, backend=backend, progress=False)
-                s = np.round(np.asarray(r["settling_time_s"]).ravel(), 3).tolist()
+                s = [round(float(x), 3) for x in np.asarray(r["settling_time_s"]).ravel()]
                 v = np.asarray(r["viable"]).ravel().astype(int).tolist()
                 print(f"lam 0 and 0.2, 30 ms, 1 kHz, {name:28s} {r.provenance.simulator:22s} settling {s} s, viable {v}")
 
