@@ -85,3 +85,40 @@ def plain_rollout(robot: Robot, mj_model: mujoco.MjModel, *, lam: float, k_total
         out["qpos"][i] = data.qpos
         out["grf_n"][i] = data.qfrc_constraint[layout.height_dof]
     return out
+
+
+class NoisyQueueController:
+    """Plain-Python event queue of the stochastic loop (core/loop_noise.py's rule, written independently of its
+    state-tracking arithmetic): each sample becomes a pending command with its own arrival step; at each step the
+    newest arriving sample, if newer than the newest so far, takes over (a lost one keeps the last command given),
+    and the motor acts for A steps from its arrival. `draw(k) -> (jitter steps, angle noise, lost)` is the cell's
+    random stream (loop_noise.draws). Arithmetic in float32, as the engine's controller."""
+
+    def __init__(self, k_active: float, q_ref: float, delay: int, period: int, on: int, torque_limit: float,
+                 draw, d_active: float = 0.0, resolution: float = 0.0):
+        f = np.float32
+        self.k_active, self.d_active, self.q_ref, self.limit = f(k_active), f(d_active), f(q_ref), f(torque_limit)
+        self.delay, self.period, self.on, self.draw, self.resolution = delay, period, on, draw, f(resolution)
+        self.pending: list[tuple[int, int, np.float32, bool]] = []  # (arrival, sample, command, lost)
+        self.newest, self.newest_arrival, self.held = -1, -1, None
+
+    def step(self, i: int, q: float, qd: float = 0.0) -> float:
+        if i % self.period == 0:
+            k = i // self.period
+            jitter, eps, lost = self.draw(k)
+            measured = np.float32(q) + np.float32(eps)
+            if self.resolution > 0:
+                measured = np.round(measured / self.resolution) * self.resolution
+            command = -self.k_active * (measured - self.q_ref) - self.d_active * np.float32(qd)
+            self.pending.append((i + max(0, self.delay + int(jitter)), k, np.float32(command), bool(lost)))
+        arriving = [c for c in self.pending if c[0] == i]
+        self.pending = [c for c in self.pending if c[0] > i]
+        if arriving:
+            _, k, command, lost = max(arriving, key=lambda c: c[1])
+            if k > self.newest:
+                self.newest, self.newest_arrival = k, i
+                if not lost:
+                    self.held = command
+        if self.held is not None and i < self.newest_arrival + self.on:
+            return float(np.clip(self.held, -self.limit, self.limit))
+        return 0.0

@@ -1,0 +1,122 @@
+"""The delayed active knee law with a stochastic loop: per-sample delay jitter, sensor noise and quantisation, and
+lost commands. Pure JAX on arrays; knows nothing of MuJoCo. With every effect off it is `controller.py`'s law.
+
+Every random number of sample k comes from `draws(noise, k)`: the cell's key folded with k, so a sample's draws
+depend on the cell's key and the sample index only, not on the batch, the chunking, the backend or the step at
+which they are asked for.
+
+Timing rule, in whole physics steps (the deterministic rule of controller.py with a delay of its own per sample):
+- Sample k is taken at step k·P. Its delay is D_k = max(0, D + j_k), with j_k the jitter: uniform on the integers
+  −J .. J, or round(σ·N(0, 1)) truncated to ±J. It arrives at step a_k = k·P + D_k.
+- The measured angle is q(k·P) + σ_q·N(0, 1), rounded to the encoder resolution when one is given. The velocity is
+  the sampled q̇(k·P), exact.
+- Its command is lost with probability p_loss.
+- Overlapping commands: the newest sample wins. At step i the motor follows the newest sample (largest k) that has
+  arrived. A sample that arrives after a newer one, or in the same step as a newer one, is stale and never acts.
+  The torque is on while i < a_k + A for that newest sample k.
+- If that sample's command was lost, the motor holds the last command it was given (that of the newest sample
+  delivered before) for that window; before any command is delivered, it is zero.
+
+The state tracks the newest arrived sample and the newest delivered command, so it needs only the ring buffers
+of controller.py, longer by the jitter bound.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+from .controller import ControlParams, MotorOutput
+
+
+class LoopNoise(NamedTuple):
+    """Per-configuration stochastic loop effects (traced; scalars for one configuration)."""
+
+    key: jax.Array  # uint32 (2,): the cell's key (jax.random.key_data of a threefry key)
+    jitter_steps: jax.Array  # float: the uniform half-width J, or the normal σ, in physics steps
+    jitter_normal: jax.Array  # bool: normal (σ = jitter_steps, truncated to ±jitter_max) instead of uniform
+    jitter_max: jax.Array  # int32: the truncation bound J in steps (uniform: its half-width)
+    noise_rad: jax.Array  # σ of the Gaussian noise on the sampled knee angle
+    resolution_rad: jax.Array  # encoder resolution; 0: none
+    loss: jax.Array  # probability that a sample's command is lost
+
+
+class NoisyState(NamedTuple):
+    history: jax.Array  # (n,) knee angle of every physics step, a ring buffer indexed by step
+    vel_history: jax.Array  # (n,) knee velocity, the same ring
+    step: jax.Array  # int32, the current physics step
+    newest_k: jax.Array  # int32, the newest sample that has arrived (−1: none)
+    newest_arrival: jax.Array  # int32, its arrival step
+    held_k: jax.Array  # int32, the newest sample whose command was delivered (−1: none)
+    held_command: jax.Array  # its unbounded command (Nm)
+
+
+def quiet(batch_shape=()) -> LoopNoise:
+    """Every effect off (the deterministic law), with key 0."""
+    z = jnp.zeros(batch_shape, jnp.float32)
+    return LoopNoise(key=jnp.zeros((*batch_shape, 2), jnp.uint32), jitter_steps=z, jitter_normal=z > 0,
+                     jitter_max=jnp.zeros(batch_shape, jnp.int32), noise_rad=z, resolution_rad=z, loss=z)
+
+
+def cell_key(seed: int, cell: int) -> jax.Array:
+    """The key of one cell: the sweep's seed folded with the cell's index (uint32 (2,))."""
+    return jax.random.key_data(jax.random.fold_in(jax.random.key(seed, impl="threefry2x32"), cell))
+
+
+def draws(noise: LoopNoise, k: jax.Array) -> tuple[jax.Array, jax.Array, jax.Array]:
+    """Sample k's jitter (int32 steps), angle noise (rad) and whether its command is lost, from its own key."""
+    key = jax.random.fold_in(jax.random.wrap_key_data(noise.key, impl="threefry2x32"), k)
+    kj, kn, kl = jax.random.split(key, 3)
+    j_max = noise.jitter_max
+    uniform = jnp.floor(jax.random.uniform(kj) * (2 * j_max + 1)).astype(jnp.int32) - j_max
+    normal = jnp.clip(jnp.round(noise.jitter_steps * jax.random.normal(kj)), -j_max, j_max).astype(jnp.int32)
+    jitter = jnp.where(noise.jitter_normal, normal, jnp.minimum(uniform, j_max))
+    return jitter, noise.noise_rad * jax.random.normal(kn), jax.random.uniform(kl) < noise.loss
+
+
+def noisy_init(history_len: int, q0: jax.Array) -> NoisyState:
+    """State at release (at rest). `history_len` (static) must exceed max delay + jitter bound + max period."""
+    dtype = jnp.result_type(q0, jnp.float32)
+    none = jnp.int32(-1)
+    return NoisyState(history=jnp.full((history_len,), q0, dtype), vel_history=jnp.zeros((history_len,), dtype),
+                      step=jnp.zeros((), jnp.int32), newest_k=none, newest_arrival=none, held_k=none,
+                      held_command=jnp.zeros((), dtype))
+
+
+def noisy_step(params: ControlParams, noise: LoopNoise, state: NoisyState, q: jax.Array, qd: jax.Array, *,
+               candidates: int) -> tuple[NoisyState, MotorOutput]:
+    """Record this step's knee angle and velocity; return the motor torque for the step [t_i, t_i + dt).
+
+    candidates (static): how many samples can arrive at one step, at least 2·J // P + 2 for every row."""
+    i = state.step
+    n = state.history.shape[0]
+    history = state.history.at[i % n].set(q)
+    vel_history = state.vel_history.at[i % n].set(qd)
+    d, p = params.delay_steps, params.period_steps
+    # samples that can arrive now have k·P in [i − D − J, i − D + J]: the newest first
+    k_hi = jnp.floor_divide(i - jnp.maximum(d - noise.jitter_max, 0), p)
+    ks = k_hi - jnp.arange(candidates, dtype=jnp.int32)
+    jitter, noise_q, lost = jax.vmap(lambda k: draws(noise, k))(ks)
+    arrival = ks * p + jnp.maximum(d + jitter, 0)
+    arrives = (ks >= 0) & (arrival == i)
+    measured = history[jnp.remainder(ks * p, n)] + noise_q
+    step_q = jnp.where(noise.resolution_rad > 0, noise.resolution_rad, 1.0)
+    measured = jnp.where(noise.resolution_rad > 0, jnp.round(measured / step_q) * step_q, measured)
+    command = -params.k_active * (measured - params.q_ref) - params.d_active * vel_history[jnp.remainder(ks * p, n)]
+    # the newest of the samples arriving now, if newer than the newest so far; every other one is stale
+    first = jnp.argmax(arrives)  # ks descend: the first arriving one is the newest
+    newer = arrives.any() & (ks[first] > state.newest_k)
+    newest_k = jnp.where(newer, ks[first], state.newest_k)
+    newest_arrival = jnp.where(newer, i, state.newest_arrival)
+    deliver = newer & ~lost[first]
+    held_k = jnp.where(deliver, ks[first], state.held_k)
+    held_command = jnp.where(deliver, command[first], state.held_command)
+    active = (newest_k >= 0) & (held_k >= 0) & (i < newest_arrival + params.on_steps)
+    bounded = jnp.clip(held_command, -params.torque_limit, params.torque_limit)
+    torque = jnp.where(active, bounded, 0.0)
+    saturated = active & (jnp.abs(held_command) > params.torque_limit)
+    new = NoisyState(history=history, vel_history=vel_history, step=i + 1, newest_k=newest_k,
+                     newest_arrival=newest_arrival, held_k=held_k, held_command=held_command)
+    return new, MotorOutput(torque=torque, active=active, saturated=saturated)
