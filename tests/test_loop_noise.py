@@ -33,9 +33,9 @@ CANDIDATES, HISTORY = 14, 32  # enough for every random case below (2 J // P + 2
 @functools.partial(jax.jit, static_argnames=("candidates", "n"))
 def _engine(p, noise, q, qd, candidates, n):
     def step(state, x):
-        state, out = noisy_step(p, noise, state, *x, candidates=candidates)
+        state, out = noisy_step(p, noise, state, *x)
         return state, (out.torque, out.active)
-    return jax.lax.scan(step, noisy_init(n, q[0]), (q, qd))[1]
+    return jax.lax.scan(step, noisy_init(n, q[0], candidates), (q, qd))[1]
 
 
 def engine(p, noise, q, qd, candidates=CANDIDATES, n=HISTORY):
@@ -117,3 +117,62 @@ def test_jitter_stays_within_its_bound_and_has_the_asked_spread():
     lossy = noise_of(1, 0, 0.0, False, 0, 0.0, 0.0, 0.05)
     lost = np.asarray(jax.vmap(lambda k: draws(lossy, k)[2])(ks))
     assert 0.035 < lost.mean() < 0.065
+
+
+# ------------------------------------------------------------------------------------------- through the engine
+
+from mjxsweep.core.config import make_config  # noqa: E402
+from mjxsweep.engine import run  # noqa: E402
+from mjxsweep.storage.results import config_digest  # noqa: E402
+
+BASE = {"lam": [0.0, 0.4], "delay_ms": [10, 30], "freq_hz": [100, 1000], "duty": [0.5, 1.0], "duration_s": 0.8,
+        "final_window_s": 0.1}
+LOOP = {"delay_jitter_ms": 5.0, "sensor_noise_deg": 0.5, "encoder_resolution_deg": 0.05, "command_loss": 0.05,
+        "seed": 11}
+
+
+def metrics(cfg, backend="native", **kw):
+    res = run(cfg, backend=backend, progress=False, **kw)
+    return {k: np.asarray(res[k]) for k in ("viable", "status", "settling_time_s", "final_height_m", "peak_grf_n")}
+
+
+def test_with_every_effect_off_the_config_and_the_results_are_todays():
+    """Zero jitter, noise, resolution and loss (any seed): the config reads and hashes as one without the keys, and
+    the sweep's results are the deterministic ones bit for bit."""
+    plain = make_config(BASE)
+    off = make_config({**BASE, "delay_jitter_ms": 0.0, "sensor_noise_deg": 0.0, "command_loss": 0.0, "seed": 5})
+    assert not off.stochastic and off.to_dict() == plain.to_dict() and config_digest(off) == config_digest(plain)
+    a, b = metrics(plain), metrics(off)
+    for k in a:
+        np.testing.assert_array_equal(a[k], b[k])
+
+
+def test_a_cells_draws_are_its_own_in_any_grid_chunk_and_backend():
+    """A noisy cell gives the same landing alone, in a 16-cell grid, in chunks of 3, and (within float32) on MJX."""
+    cfg = make_config({**BASE, **LOOP})
+    grid = metrics(cfg)
+    assert make_config({**BASE, **LOOP}).stochastic
+    chunked = metrics(make_config({**BASE, **LOOP, "chunk": 3}))
+    for k in grid:
+        np.testing.assert_array_equal(grid[k], chunked[k])
+    cell = {"lam": [0.4], "delay_ms": [30], "freq_hz": [100], "duty": [0.5]}  # index (1, 1, 0, 0) of the grid
+    alone = metrics(make_config({**BASE, **LOOP, **cell}))
+    for k in grid:
+        np.testing.assert_array_equal(alone[k].ravel(), grid[k][1, 1, 0, 0].ravel())
+    other_seed = metrics(make_config({**BASE, **LOOP, "seed": 12}))
+    assert not np.array_equal(other_seed["settling_time_s"], grid["settling_time_s"])  # the draws change with it
+    mjx = metrics(cfg, backend="mjx")
+    np.testing.assert_array_equal(mjx["viable"], grid["viable"])
+    np.testing.assert_allclose(mjx["final_height_m"], grid["final_height_m"], atol=5e-4)
+
+
+def test_bad_loop_values_are_one_line_naming_the_field():
+    from mjxsweep.core.config import ConfigError
+
+    for key, value, match in (("delay_jitter_ms", -1.0, "delay_jitter_ms: -1.0 is out of range"),
+                              ("command_loss", 1.0, "command_loss: 1.0 is out of range"),
+                              ("sensor_noise_deg", float("nan"), "sensor_noise_deg: nan is out of range"),
+                              ("jitter_dist", "cauchy", "jitter_dist: 'cauchy' is not one of uniform, normal"),
+                              ("seed", -3, "seed: -3 is out of range")):
+        with pytest.raises(ConfigError, match=match):
+            make_config({**BASE, key: value})

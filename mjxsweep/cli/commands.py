@@ -32,7 +32,7 @@ from ..storage.chunkstore import partial_dir
 from ..studies.cases import agreement_line, format_case_table, load_cases, precision_note, run_cases
 from ..studies.identify import best_combinations, check_map_axes, load_spec, run_identification, summary
 from ..studies.compare import format_table as format_compare, json_report as compare_json, run_compare, source_mode
-from ..core.config import MODEL_AXES, PRESETS, ConfigError, MjxsweepError, load_toml, parse_spec
+from ..core.config import JITTER_DISTS, LOOP_KEYS, MODEL_AXES, PRESETS, ConfigError, MjxsweepError, load_toml, parse_spec
 from ..core.grid import flat_grid
 from ..core.metrics import STATUS_TABLE
 from ..plots.maps import analytic_overlay, plot_file
@@ -80,6 +80,18 @@ def _add_sweep_args(p: argparse.ArgumentParser) -> None:
         p.add_argument("--" + name.replace("_", "-"), metavar="SPEC", help=f"model option ({allowed}); several values "
                        "add a grid dimension (docs/quadruped_identification.md)")
     p.add_argument("--duration", type=float, metavar="S", help="simulated time after release in s (leg 2, quadruped 10)")
+    loop = "stochastic loop (docs/robustness.md; off by default)"
+    p.add_argument("--delay-jitter-ms", type=float, metavar="MS", help=f"{loop}: per-sample delay jitter, the uniform "
+                   "half-width or the normal σ, in ms (whole steps)")
+    p.add_argument("--jitter-dist", choices=JITTER_DISTS, help=f"{loop}: the jitter's distribution (default uniform; "
+                   "normal is truncated at 3σ)")
+    p.add_argument("--sensor-noise-deg", type=float, metavar="DEG", help=f"{loop}: σ of the noise on the sampled knee "
+                   "angle, degrees")
+    p.add_argument("--encoder-resolution-deg", type=float, metavar="DEG", help=f"{loop}: round the sampled angle to "
+                   "this, degrees")
+    p.add_argument("--command-loss", type=float, metavar="P", help=f"{loop}: probability that a command is lost (the "
+                   "last one is held)")
+    p.add_argument("--seed", type=int, metavar="S", help=f"{loop}: the seed of every cell's draws (default 0)")
     p.add_argument("--chunk", type=int, metavar="N", help="configurations per device call (default: automatic)")
     p.add_argument("--max-configs", type=int, metavar="N", help="refuse a grid of more configurations than this "
                    "before anything is allocated (default 1e8)")
@@ -142,6 +154,9 @@ def _config_from_args(args: argparse.Namespace):
             overrides[key] = parse_spec(key, text)
     if args.duration is not None:
         overrides["duration_s"] = args.duration
+    for key in LOOP_KEYS:
+        if getattr(args, key, None) is not None:
+            overrides[key] = getattr(args, key)
     if args.chunk is not None:
         overrides["chunk"] = args.chunk
     if args.max_configs is not None:

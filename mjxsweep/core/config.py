@@ -65,6 +65,13 @@ class ModelSettings:
     floor_restitution: tuple[float, ...] = ()  # coefficient of restitution of the floor pairs; () = the MJCF's
     hip_servo_kp: tuple[float, ...] = (0.0,)  # 0: hips follow −knee/2 by the MJCF's ideal equality; > 0: a PD servo
     hip_servo_kd_nms: float = 0.1  # the hip servo's velocity gain (its torque is bounded by torque_limit_nm)
+    # The stochastic loop (core/loop_noise.py; all off by default, and then left out of to_dict and results files):
+    delay_jitter_ms: float = 0.0  # per-sample delay jitter: the uniform half-width, or the normal σ (truncated at 3σ)
+    jitter_dist: str = "uniform"  # "uniform" (every whole step of −J .. J) or "normal"
+    sensor_noise_deg: float = 0.0  # σ of the Gaussian noise on the sampled knee angle
+    encoder_resolution_deg: float = 0.0  # the sampled angle is rounded to this; 0: not quantised
+    command_loss: float = 0.0  # probability that a sample's command is lost (the last one is held)
+    seed: int = 0  # the draws of a cell come from this and the cell's own values
 
 
 @dataclasses.dataclass(frozen=True)
@@ -170,15 +177,25 @@ class SweepConfig:
     def n_steps(self) -> int:
         return int(round(self.duration_s / self.timestep_s))
 
+    @property
+    def stochastic(self) -> bool:
+        """Whether any effect of the stochastic loop is on (jitter, sensor noise, quantisation, command loss)."""
+        return any(getattr(self, k) > 0 for k in LOOP_EFFECTS)
+
     def to_dict(self, *, execution: bool = True) -> dict[str, Any]:
         """The flat keys and values (lists for axes), the robot's thresholds among them; `execution=False` leaves
-        out what does not change a result (chunk, max_configs)."""
-        flat = {name: getattr(self, name) for name in FIELDS if execution or GROUP_OF[name] != "execution"}
+        out what does not change a result (chunk, max_configs). The stochastic loop's keys only when it is on, so a
+        deterministic config reads (and hashes) as before they existed."""
+        flat = {name: getattr(self, name) for name in FIELDS if (execution or GROUP_OF[name] != "execution")
+                and (self.stochastic or name not in LOOP_KEYS)}
         flat |= self.thresholds
         return {k: list(v) if isinstance(v, tuple) else v for k, v in flat.items()}
 
 
 AXES = ("lam", "delay_ms", "freq_hz", "duty")
+LOOP_EFFECTS = ("delay_jitter_ms", "sensor_noise_deg", "encoder_resolution_deg", "command_loss")
+LOOP_KEYS = (*LOOP_EFFECTS, "jitter_dist", "seed")
+JITTER_DISTS = ("uniform", "normal")
 # (lo, hi, allowed) of the model options (axes; an empty tuple keeps the MJCF's value, only where the default is
 # empty), then of the scalar settings and criteria.
 LIMITS: dict[str, tuple[float, float, str]] = {
@@ -193,6 +210,11 @@ LIMITS: dict[str, tuple[float, float, str]] = {
     "min_on_ms": (0.0, 1000.0, "0 .. 1000 ms"),
     "knee_rest_deg": (0.0, 140.0, "0 .. 140 degrees of knee flexion"),
     "torque_limit_nm": (0.0, 1e4, "0 .. 1e4 Nm (use a large value for no bound)"),
+    "delay_jitter_ms": (0.0, 100.0, "0 .. 100 ms"),
+    "sensor_noise_deg": (0.0, 10.0, "0 .. 10 degrees"),
+    "encoder_resolution_deg": (0.0, 10.0, "0 .. 10 degrees (0: not quantised)"),
+    "command_loss": (0.0, 0.99, "0 .. 0.99 (a probability)"),
+    "seed": (0, 2**31 - 1, "0 .. 2147483647 (an integer)"),
     "hip_servo_kd_nms": (0.0, 10.0, "0 .. 10 Nms/rad"),
     "settle_band": (0.0, 1.0, "0 < settle_band <= 1"),
     "settle_band_m": (0.0, 1.0, "0 (relative band) or 0 < settle_band_m <= 1 m"),
@@ -275,6 +297,8 @@ def validate(config: SweepConfig) -> SweepConfig:
         v = getattr(config, name)
         if not (isinstance(v, (int, float)) and math.isfinite(v) and lo <= v <= hi):
             raise _range_error(name, v, allowed)
+    if config.jitter_dist not in JITTER_DISTS:
+        raise ConfigError(f"jitter_dist: {config.jitter_dist!r} is not one of {', '.join(JITTER_DISTS)}")
     if not 0 < config.final_window_s < config.duration_s:
         raise _range_error("final_window_s", config.final_window_s, f"0 < final_window_s < duration_s ({config.duration_s} s)")
     if config.settle_band <= 0:

@@ -92,6 +92,25 @@ class FlatGrid:
                            for f in dataclasses.fields(self) if f.name != "options"},
                         options={k: np.where(mask, self.option(k), other.option(k)) for k in sorted(keys)})
 
+    def cell_hash(self) -> np.ndarray:
+        """(n,) uint32 of each row's values (λ, the three step counts, drop height, K_total, every model option): the
+        same cell hashes the same in any grid, chunk, shard or backend; the stochastic loop keys its draws by it."""
+        cols = [self.lam.astype(np.float32).view(np.uint32).astype(np.uint64),
+                *(getattr(self, k).astype(np.int64).astype(np.uint64) for k in ("delay_steps", "period_steps",
+                                                                                "on_steps")),
+                self.drop_height_m.astype(np.float64).view(np.uint64), self.k_total.astype(np.float32).view(
+                    np.uint32).astype(np.uint64),
+                *(np.nan_to_num(self.option(k), nan=-1.0).astype(np.float32).view(np.uint32).astype(np.uint64)
+                  for k in MODEL_AXES)]
+        h = np.full(self.size, 0x9E3779B97F4A7C15, np.uint64)
+        with np.errstate(over="ignore"):
+            for c in cols:  # splitmix64 over the columns
+                h = h ^ (c + np.uint64(0x9E3779B97F4A7C15) + (h << np.uint64(6)) + (h >> np.uint64(2)))
+                h = (h ^ (h >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
+                h = (h ^ (h >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
+                h = h ^ (h >> np.uint64(31))
+        return (h & np.uint64(0xFFFFFFFF)).astype(np.uint32)
+
     def model_key(self, skip: tuple[str, ...] = ()) -> np.ndarray:
         """(n, m) float64 of everything that sets the simulated model besides λ and the controller timing: the drop
         height, K_total and the model options but `skip` (NaN, the MJCF's value, encoded as -1)."""

@@ -51,6 +51,7 @@ class NoisyState(NamedTuple):
     newest_arrival: jax.Array  # int32, its arrival step
     held_k: jax.Array  # int32, the newest sample whose command was delivered (−1: none)
     held_command: jax.Array  # its unbounded command (Nm)
+    offsets: jax.Array  # (C,) int32 0 .. C − 1: the samples that can arrive at one step (its shape is static)
 
 
 def quiet(batch_shape=()) -> LoopNoise:
@@ -65,10 +66,13 @@ def cell_key(seed: int, cell: int) -> jax.Array:
     return jax.random.key_data(jax.random.fold_in(jax.random.key(seed, impl="threefry2x32"), cell))
 
 
-def draws(noise: LoopNoise, k: jax.Array) -> tuple[jax.Array, jax.Array, jax.Array]:
-    """Sample k's jitter (int32 steps), angle noise (rad) and whether its command is lost, from its own key."""
+def draws(noise: LoopNoise, k: jax.Array, channel: jax.Array | int = 0) -> tuple[jax.Array, jax.Array, jax.Array]:
+    """Sample k's jitter (int32 steps), angle noise (rad) and whether its command is lost, from its own key. The
+    jitter and the loss belong to the sample (one bus for every knee); the noise to its `channel` (one encoder per
+    knee)."""
     key = jax.random.fold_in(jax.random.wrap_key_data(noise.key, impl="threefry2x32"), k)
     kj, kn, kl = jax.random.split(key, 3)
+    kn = jax.random.fold_in(kn, channel)
     j_max = noise.jitter_max
     uniform = jnp.floor(jax.random.uniform(kj) * (2 * j_max + 1)).astype(jnp.int32) - j_max
     normal = jnp.clip(jnp.round(noise.jitter_steps * jax.random.normal(kj)), -j_max, j_max).astype(jnp.int32)
@@ -76,20 +80,20 @@ def draws(noise: LoopNoise, k: jax.Array) -> tuple[jax.Array, jax.Array, jax.Arr
     return jitter, noise.noise_rad * jax.random.normal(kn), jax.random.uniform(kl) < noise.loss
 
 
-def noisy_init(history_len: int, q0: jax.Array) -> NoisyState:
-    """State at release (at rest). `history_len` (static) must exceed max delay + jitter bound + max period."""
+def noisy_init(history_len: int, q0: jax.Array, candidates: int) -> NoisyState:
+    """State at release (at rest). `history_len` (static) must exceed max delay + jitter bound + max period;
+    `candidates` (static): how many samples can arrive at one step, at least 2·J // P + 2 for every row."""
     dtype = jnp.result_type(q0, jnp.float32)
     none = jnp.int32(-1)
     return NoisyState(history=jnp.full((history_len,), q0, dtype), vel_history=jnp.zeros((history_len,), dtype),
                       step=jnp.zeros((), jnp.int32), newest_k=none, newest_arrival=none, held_k=none,
-                      held_command=jnp.zeros((), dtype))
+                      held_command=jnp.zeros((), dtype), offsets=jnp.arange(candidates, dtype=jnp.int32))
 
 
-def noisy_step(params: ControlParams, noise: LoopNoise, state: NoisyState, q: jax.Array, qd: jax.Array, *,
-               candidates: int) -> tuple[NoisyState, MotorOutput]:
-    """Record this step's knee angle and velocity; return the motor torque for the step [t_i, t_i + dt).
-
-    candidates (static): how many samples can arrive at one step, at least 2·J // P + 2 for every row."""
+def noisy_step(params: ControlParams, noise: LoopNoise, state: NoisyState, q: jax.Array, qd: jax.Array,
+               channel: jax.Array | int = 0) -> tuple[NoisyState, MotorOutput]:
+    """Record this step's knee angle and velocity; return the motor torque for the step [t_i, t_i + dt). `channel`:
+    the knee's encoder (its own sensor noise)."""
     i = state.step
     n = state.history.shape[0]
     history = state.history.at[i % n].set(q)
@@ -97,8 +101,8 @@ def noisy_step(params: ControlParams, noise: LoopNoise, state: NoisyState, q: ja
     d, p = params.delay_steps, params.period_steps
     # samples that can arrive now have k·P in [i − D − J, i − D + J]: the newest first
     k_hi = jnp.floor_divide(i - jnp.maximum(d - noise.jitter_max, 0), p)
-    ks = k_hi - jnp.arange(candidates, dtype=jnp.int32)
-    jitter, noise_q, lost = jax.vmap(lambda k: draws(noise, k))(ks)
+    ks = k_hi - state.offsets
+    jitter, noise_q, lost = jax.vmap(lambda k: draws(noise, k, channel))(ks)
     arrival = ks * p + jnp.maximum(d + jitter, 0)
     arrives = (ks >= 0) & (arrival == i)
     measured = history[jnp.remainder(ks * p, n)] + noise_q
@@ -118,5 +122,5 @@ def noisy_step(params: ControlParams, noise: LoopNoise, state: NoisyState, q: ja
     torque = jnp.where(active, bounded, 0.0)
     saturated = active & (jnp.abs(held_command) > params.torque_limit)
     new = NoisyState(history=history, vel_history=vel_history, step=i + 1, newest_k=newest_k,
-                     newest_arrival=newest_arrival, held_k=held_k, held_command=held_command)
+                     newest_arrival=newest_arrival, held_k=held_k, held_command=held_command, offsets=state.offsets)
     return new, MotorOutput(torque=torque, active=active, saturated=saturated)

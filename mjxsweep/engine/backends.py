@@ -21,7 +21,8 @@ from ._mjx import mjx
 from ..core.config import ConfigError, SweepConfig
 from ..core.controller import ControlParams
 from .fast_step import FastOptions
-from ..core.grid import FlatGrid
+from ..core.grid import FlatGrid, period_steps
+from ..core.loop_noise import LoopNoise, cell_key
 from ..core.metrics import Accumulators, Criteria
 from .pybullet_backend import PyBulletBackend, available as pybullet_available, require as require_pybullet, \
     version as pybullet_version
@@ -34,7 +35,7 @@ from .rollout import ModelOptions, RunOutput, RunParams, RunSpec, rollout, run_m
 BACKENDS = ("mjx", "native", "pybullet")
 MAX_TRAJ_PER_CHUNK = 64  # static number of trajectory rows a chunk can return
 TRAJ_STRIDE = 10  # kept trajectories are decimated to every 10th physics step
-PYTREES = (RunParams, ControlParams, ModelOptions, RunOutput, Accumulators, Criteria)  # for the program cache's serialisation
+PYTREES = (RunParams, ControlParams, ModelOptions, LoopNoise, RunOutput, Accumulators, Criteria)  # for the program cache's serialisation
 
 
 @dataclasses.dataclass(frozen=True)
@@ -56,10 +57,12 @@ def prepare(config: SweepConfig, robot: Robot, history_len: int, platform_name: 
     layout = check_release(config, robot, mj_model)
     q_ref = math.radians(config.knee_rest_deg)
     qpos0 = robot.release_qpos(mj_model, layout, config.drop_height_m[0], q_ref)
-    spec = RunSpec(robot=robot, layout=layout, n_steps=config.n_steps, history_len=history_len,
+    jitter, candidates = loop_bounds(config)
+    spec = RunSpec(robot=robot, layout=layout, n_steps=config.n_steps, history_len=history_len + jitter,
                    final_steps=max(1, int(round(config.final_window_s / config.timestep_s))), dt=config.timestep_s,
                    record=record, snapshot_steps=snapshot_steps,
-                   fast=FastOptions(unroll_line_search=platform_name != "cpu"))  # CPU: 1.6x slower unrolled
+                   fast=FastOptions(unroll_line_search=platform_name != "cpu"),  # CPU: 1.6x slower unrolled
+                   candidates=candidates)
     return Simulator(mj_model=mj_model, qpos0=qpos0, spec=spec)
 
 
@@ -88,6 +91,31 @@ def check_release(config: SweepConfig, robot: Robot, mj_model: mujoco.MjModel | 
     return layout
 
 
+def loop_bounds(config: SweepConfig) -> tuple[int, int]:
+    """The stochastic loop's jitter bound J in steps (uniform: its half-width; normal: 3σ, rounded up) and how many
+    samples can arrive at one step (2·J // P_min + 2); (0, 0) when the loop is deterministic."""
+    if not config.stochastic:
+        return 0, 0
+    steps = config.delay_jitter_ms * 1e-3 / config.timestep_s
+    jitter = int(math.ceil(3.0 * steps - 1e-9)) if config.jitter_dist == "normal" else int(round(steps))
+    p_min = int(np.min(period_steps(np.array(config.freq_hz), config.timestep_s)))
+    return jitter, 2 * jitter // max(p_min, 1) + 2
+
+
+def loop_noise(config: SweepConfig, grid: FlatGrid) -> LoopNoise:
+    """The stochastic loop's traced parameters of a flat batch: each row keyed by the seed and its own values."""
+    n = grid.size
+    jitter, _ = loop_bounds(config)
+    steps = config.delay_jitter_ms * 1e-3 / config.timestep_s
+    full = lambda x, t=np.float32: jnp.asarray(np.full(n, x, t))
+    keys = jax.vmap(lambda h: cell_key(config.seed, h))(jnp.asarray(grid.cell_hash())) if config.stochastic else \
+        jnp.zeros((n, 2), jnp.uint32)
+    return LoopNoise(key=keys, jitter_steps=full(steps if config.jitter_dist == "normal" else jitter),
+                     jitter_normal=full(config.jitter_dist == "normal", bool), jitter_max=full(jitter, np.int32),
+                     noise_rad=full(math.radians(config.sensor_noise_deg)),
+                     resolution_rad=full(math.radians(config.encoder_resolution_deg)), loss=full(config.command_loss))
+
+
 def run_params(config: SweepConfig, grid: FlatGrid) -> RunParams:
     """Traced parameters (leaves of shape (n,)) of a flat batch."""
     lam, k = grid.lam.astype(np.float32), grid.k_total.astype(np.float32)
@@ -105,7 +133,8 @@ def run_params(config: SweepConfig, grid: FlatGrid) -> RunParams:
         options=ModelOptions(one_way=opt("spring_one_way"), knee_damping=opt("knee_damping_nms"),
                              floor_friction=opt("floor_friction"), floor_restitution=opt("floor_restitution"),
                              hip_kp=opt("hip_servo_kp"), hip_kd=full(config.hip_servo_kd_nms),
-                             hip_limit=full(config.torque_limit_nm)))
+                             hip_limit=full(config.torque_limit_nm)),
+        noise=loop_noise(config, grid))
 
 
 @functools.partial(jax.jit, static_argnames=("spec",))

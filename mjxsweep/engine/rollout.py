@@ -16,6 +16,7 @@ import numpy as np
 
 from ._mjx import mjx
 from ..core.controller import ControllerState, ControlParams, MotorOutput, controller_init, controller_step
+from ..core.loop_noise import LoopNoise, NoisyState, noisy_init, noisy_step
 from .fast_step import FastOptions, fast_step
 from ..core.metrics import Accumulators, Criteria, accumulate, accumulators_init, reduce_init, reduce_step, status_of, \
     summarize
@@ -47,6 +48,7 @@ class RunParams(NamedTuple):
     control: ControlParams  # the delayed active law
     drop_height: jax.Array  # m, the height signal at release
     options: ModelOptions  # the model options
+    noise: LoopNoise  # the stochastic loop (used only when RunSpec.candidates > 0)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -63,6 +65,7 @@ class RunSpec:
     snapshot_steps: tuple[int, ...] = ()  # return qpos after this many physics steps
     unroll: int = 1  # physics steps per scan iteration (a GPU launch-overhead knob)
     fast: FastOptions | None = FastOptions()  # fast_step substitutions (None: plain MJX)
+    candidates: int = 0  # > 0: the stochastic loop (loop_noise), with this many samples that can arrive per step
 
 
 class RunOutput(NamedTuple):
@@ -91,11 +94,16 @@ def hip_torques(opts: ModelOptions, q_hip, qd_hip, q_knee, xp=jnp):
     return xp.where(opts.hip_kp > 0, xp.clip(tau, -opts.hip_limit, opts.hip_limit), 0.0)
 
 
-def knee_torques(params: RunParams, ctrl: ControllerState, q: jax.Array, qd: jax.Array
-                 ) -> tuple[ControllerState, MotorOutput, jax.Array]:
+def knee_torques(params: RunParams, ctrl: ControllerState | NoisyState, q: jax.Array, qd: jax.Array
+                 ) -> tuple[ControllerState | NoisyState, MotorOutput, jax.Array]:
     """Controller stage for the K knee angles `q` and velocities `qd` (K,): the per-knee controller states, the
     motor output and the total knee torque (spring + motor) to apply this step."""
-    ctrl, motor = jax.vmap(controller_step, in_axes=(None, 0, 0, 0))(params.control, ctrl, q, qd)
+    if isinstance(ctrl, NoisyState):  # the stochastic loop: one encoder (sensor noise) per knee, one bus
+        channels = jnp.arange(q.shape[0], dtype=jnp.int32)
+        ctrl, motor = jax.vmap(noisy_step, in_axes=(None, None, 0, 0, 0, 0))(params.control, params.noise, ctrl, q,
+                                                                             qd, channels)
+    else:
+        ctrl, motor = jax.vmap(controller_step, in_axes=(None, 0, 0, 0))(params.control, ctrl, q, qd)
     spring = spring_torque(params.k_passive, params.control.q_ref, params.options.one_way, q)
     return ctrl, motor, spring + motor.torque
 
@@ -118,7 +126,9 @@ def with_options(model: mjx.Model, data: mjx.Data, opts: ModelOptions, layout: L
 def initial_carry(spec: RunSpec, qpos0: jax.Array) -> tuple[ControllerState, Accumulators]:
     """Controller and accumulator state at release (qpos0 (nq,))."""
     lay, robot = spec.layout, spec.robot
-    ctrl = jax.vmap(lambda q: controller_init(spec.history_len, q))(qpos0[np.array(lay.knee_qpos)])
+    init = (lambda q: noisy_init(spec.history_len, q, spec.candidates)) if spec.candidates else \
+        (lambda q: controller_init(spec.history_len, q))
+    ctrl = jax.vmap(init)(qpos0[np.array(lay.knee_qpos)])
     sig = robot.signals(lay, qpos0)
     extra = {t.metric: reduce_init(t.reduce, t.window, sig[t.signal]) for t in robot.tracked}
     return ctrl, accumulators_init(qpos0[lay.height_qpos], lay.n_knees, extra)
