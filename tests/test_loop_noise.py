@@ -176,3 +176,16 @@ def test_bad_loop_values_are_one_line_naming_the_field():
                               ("seed", -3, "seed: -3 is out of range")):
         with pytest.raises(ConfigError, match=match):
             make_config({**BASE, key: value})
+
+
+def test_a_shard_draws_what_the_whole_grid_draws(tmp_path):
+    """Shard 2 of 3 of a noisy grid, to a file, holds the same landings as those cells of the whole grid."""
+    from mjxsweep.core.grid import shard_range
+    from mjxsweep.engine import run_to_file
+
+    cfg = make_config({**BASE, **LOOP})
+    whole = metrics(cfg)
+    part = run_to_file(cfg, tmp_path / "s.h5", backend="native", shard=(1, 3), progress=False)
+    lo, hi = shard_range(cfg.n_configs, (1, 3))
+    for k in ("viable", "settling_time_s", "final_height_m"):
+        np.testing.assert_array_equal(np.asarray(part.metrics[k]).ravel(), whole[k].ravel()[lo:hi])
