@@ -19,11 +19,9 @@ from matplotlib.colors import ListedColormap
 from matplotlib.figure import Figure
 
 from mjxsweep.analysis.claims import leg_claims
+from mjxsweep.analysis.verdicts import differing_cells
 from mjxsweep.core.metrics import STATUS_TABLE
 from mjxsweep.storage.results import read_results, write_figure
-
-AXES = ("lam", "delay_s", "freq_hz", "duty")
-
 
 def load(path: str) -> dict:
     d = read_results(path)
@@ -38,18 +36,8 @@ def claims(d: dict) -> dict:
 
 
 def compare(a: dict, b: dict, settle_margin: float, height_margin: float) -> dict:
-    for k in AXES:
-        if not np.allclose(a["axes"][k], b["axes"][k]):
-            raise SystemExit(f"the files have different {k} axes")
-    cfg = a["config"]
+    diff, near_any = differing_cells(a, b, settle_margin, height_margin)
     va, vb = a["metrics"]["viable"].astype(bool), b["metrics"]["viable"].astype(bool)
-    diff = va != vb
-
-    def near(d):
-        s, h = d["metrics"]["settling_time_s"], d["metrics"]["final_height_m"]
-        return (np.abs(s - cfg["max_settling_s"]) <= settle_margin) | (np.abs(h - cfg["min_final_height_m"]) <= height_margin)
-
-    near_any = near(a) | near(b)
     pairs = collections.Counter(f"{STATUS_TABLE[int(x)]} -> {STATUS_TABLE[int(y)]}"
                                 for x, y in zip(a["metrics"]["status"][diff], b["metrics"]["status"][diff]))
     freq = np.asarray(a["axes"]["freq_hz"])

@@ -10,29 +10,19 @@ import json
 
 import numpy as np
 
+from mjxsweep.analysis.verdicts import differing_cells
 from mjxsweep.storage.results import read_results
 
 
 def compare(a_path: str, b_path: str, settle_margin: float = 0.02, height_margin: float = 1e-3) -> dict:
     a, b = read_results(a_path), read_results(b_path)
-    for k in ("lam", "delay_s", "freq_hz", "duty"):
-        if not np.array_equal(a["axes"][k], b["axes"][k]):
-            raise SystemExit(f"the files have different {k} axes")
-    cfg = a["config"]
-    va, vb = a["metrics"]["viable"].astype(bool), b["metrics"]["viable"].astype(bool)
-    diff = va != vb
-
-    def near(d):
-        s, h = d["metrics"]["settling_time_s"], d["metrics"]["final_height_m"]
-        return (np.abs(s - cfg["max_settling_s"]) <= settle_margin) | (np.abs(h - cfg["min_final_height_m"]) <= height_margin)
-
-    near_any = near(a) | near(b)
+    diff, near_any = differing_cells(a, b, settle_margin, height_margin)
     dh = np.abs(a["metrics"]["final_height_m"] - b["metrics"]["final_height_m"])
     sa, sb = a["metrics"]["settling_time_s"], b["metrics"]["settling_time_s"]
     finite = np.isfinite(sa) & np.isfinite(sb)  # never settled (inf) on either side: no difference to take
     ds = np.abs(sa[finite] - sb[finite])
     return {
-        "cells": int(va.size), "verdicts_differ": int(diff.sum()), "differ_near_threshold": int((diff & near_any).sum()),
+        "cells": int(diff.size), "verdicts_differ": int(diff.sum()), "differ_near_threshold": int((diff & near_any).sum()),
         "differ_far_from_threshold": int((diff & ~near_any).sum()),
         "settle_margin_s": settle_margin, "height_margin_m": height_margin,
         "final_height_abs_diff_m": {"median": float(np.nanmedian(dh)), "p99": float(np.nanpercentile(dh, 99)),

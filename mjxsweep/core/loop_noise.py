@@ -66,18 +66,26 @@ def cell_key(seed: int, cell: int) -> jax.Array:
     return jax.random.key_data(jax.random.fold_in(jax.random.key(seed, impl="threefry2x32"), cell))
 
 
+def _keys(noise: LoopNoise, k: jax.Array) -> tuple[jax.Array, jax.Array, jax.Array]:
+    """Sample k's three keys: its jitter's, its angle noise's (before the channel) and its loss's."""
+    key = jax.random.fold_in(jax.random.wrap_key_data(noise.key, impl="threefry2x32"), k)
+    return tuple(jax.random.split(key, 3))
+
+
+def _jitter(noise: LoopNoise, kj: jax.Array) -> jax.Array:
+    j_max = noise.jitter_max
+    uniform = jnp.floor(jax.random.uniform(kj) * (2 * j_max + 1)).astype(jnp.int32) - j_max
+    normal = jnp.clip(jnp.round(noise.jitter_steps * jax.random.normal(kj)), -j_max, j_max).astype(jnp.int32)
+    return jnp.where(noise.jitter_normal, normal, jnp.minimum(uniform, j_max))
+
+
 def draws(noise: LoopNoise, k: jax.Array, channel: jax.Array | int = 0) -> tuple[jax.Array, jax.Array, jax.Array]:
     """Sample k's jitter (int32 steps), angle noise (rad) and whether its command is lost, from its own key. The
     jitter and the loss belong to the sample (one bus for every knee); the noise to its `channel` (one encoder per
     knee)."""
-    key = jax.random.fold_in(jax.random.wrap_key_data(noise.key, impl="threefry2x32"), k)
-    kj, kn, kl = jax.random.split(key, 3)
-    kn = jax.random.fold_in(kn, channel)
-    j_max = noise.jitter_max
-    uniform = jnp.floor(jax.random.uniform(kj) * (2 * j_max + 1)).astype(jnp.int32) - j_max
-    normal = jnp.clip(jnp.round(noise.jitter_steps * jax.random.normal(kj)), -j_max, j_max).astype(jnp.int32)
-    jitter = jnp.where(noise.jitter_normal, normal, jnp.minimum(uniform, j_max))
-    return jitter, noise.noise_rad * jax.random.normal(kn), jax.random.uniform(kl) < noise.loss
+    kj, kn, kl = _keys(noise, k)
+    noise_q = noise.noise_rad * jax.random.normal(jax.random.fold_in(kn, channel))
+    return _jitter(noise, kj), noise_q, jax.random.uniform(kl) < noise.loss
 
 
 def noisy_init(history_len: int, q0: jax.Array, candidates: int) -> NoisyState:
@@ -102,21 +110,23 @@ def noisy_step(params: ControlParams, noise: LoopNoise, state: NoisyState, q: ja
     # samples that can arrive now have k·P in [i − D − J, i − D + J]: the newest first
     k_hi = jnp.floor_divide(i - jnp.maximum(d - noise.jitter_max, 0), p)
     ks = k_hi - state.offsets
-    jitter, noise_q, lost = jax.vmap(lambda k: draws(noise, k, channel))(ks)
-    arrival = ks * p + jnp.maximum(d + jitter, 0)
+    # only the jitter of every candidate is needed (for its arrival); the noise and loss of the one that takes over
+    arrival = ks * p + jnp.maximum(d + jax.vmap(lambda k: _jitter(noise, _keys(noise, k)[0]))(ks), 0)
     arrives = (ks >= 0) & (arrival == i)
-    measured = history[jnp.remainder(ks * p, n)] + noise_q
+    # the newest of the samples arriving now, if newer than the newest so far; every other one is stale
+    k = ks[jnp.argmax(arrives)]  # ks descend: the first arriving one is the newest
+    newer = arrives.any() & (k > state.newest_k)
+    _, noise_q, lost = draws(noise, k, channel)
+    slot = jnp.remainder(k * p, n)
+    measured = history[slot] + noise_q
     step_q = jnp.where(noise.resolution_rad > 0, noise.resolution_rad, 1.0)
     measured = jnp.where(noise.resolution_rad > 0, jnp.round(measured / step_q) * step_q, measured)
-    command = -params.k_active * (measured - params.q_ref) - params.d_active * vel_history[jnp.remainder(ks * p, n)]
-    # the newest of the samples arriving now, if newer than the newest so far; every other one is stale
-    first = jnp.argmax(arrives)  # ks descend: the first arriving one is the newest
-    newer = arrives.any() & (ks[first] > state.newest_k)
-    newest_k = jnp.where(newer, ks[first], state.newest_k)
+    command = -params.k_active * (measured - params.q_ref) - params.d_active * vel_history[slot]
+    newest_k = jnp.where(newer, k, state.newest_k)
     newest_arrival = jnp.where(newer, i, state.newest_arrival)
-    deliver = newer & ~lost[first]
-    held_k = jnp.where(deliver, ks[first], state.held_k)
-    held_command = jnp.where(deliver, command[first], state.held_command)
+    deliver = newer & ~lost
+    held_k = jnp.where(deliver, k, state.held_k)
+    held_command = jnp.where(deliver, command, state.held_command)
     active = (newest_k >= 0) & (held_k >= 0) & (i < newest_arrival + params.on_steps)
     bounded = jnp.clip(held_command, -params.torque_limit, params.torque_limit)
     torque = jnp.where(active, bounded, 0.0)

@@ -264,7 +264,6 @@ class PyBulletBackend:
         heights = np.empty((batch, spec.n_steps), np.float32)
         records = {k: np.empty((batch, spec.n_steps), np.float32) for k in spec.record}
         snaps = np.repeat(qpos[:, None, :], len(spec.snapshot_steps), axis=1).astype(np.float32)
-        servo = opts.hip_kp[:, 0] > 0
         live = np.ones(batch, bool)
         grf = np.zeros(batch)
         new_q, new_v = qpos.copy(), qvel.copy()
@@ -275,22 +274,18 @@ class PyBulletBackend:
             hip = hip_torques(opts, qpos[:, hq], qvel[:, hd], q, np)
             torque_ok = np.isfinite(knee).all(axis=1) & np.isfinite(hip).all(axis=1)
             grf[:] = 0.0
-            for client, plane, rows in worlds:
-                for r, body, bmap, offset in rows:
+            forces = np.where(torque_ok[:, None], np.concatenate([knee, hip], axis=1), 0.0)  # knees, then hips
+            for client, plane, rows, where in worlds:
+                for r, body, bmap, offset, joints in rows:
                     if live[r]:
-                        joints = bmap.knee_joints + (bmap.hip_joints if servo[r] else ())
-                        forces = knee[r].tolist() + (hip[r].tolist() if servo[r] else [])
-                        if not torque_ok[r]:
-                            forces = [0.0] * len(joints)
-                        pb.setJointMotorControlArray(body, joints, pb.TORQUE_CONTROL, forces=forces,
-                                                     physicsClientId=client)
+                        pb.setJointMotorControlArray(body, joints, pb.TORQUE_CONTROL,
+                                                     forces=forces[r, :len(joints)].tolist(), physicsClientId=client)
                 pb.stepSimulation(physicsClientId=client)
-                where = {body: r for r, body, _, _ in rows}
                 for c in pb.getContactPoints(bodyA=plane, physicsClientId=client):
                     r = where.get(c[2])
                     if r is not None:
                         grf[r] += c[9]
-                for r, body, bmap, offset in rows:
+                for r, body, bmap, offset, _ in rows:
                     if live[r]:
                         read_state(pb, client, body, bmap, new_q[r], new_v[r], offset)
             ok = (torque_ok & np.isfinite(new_q).all(axis=1) & np.isfinite(new_v).all(axis=1)
@@ -308,7 +303,8 @@ class PyBulletBackend:
                          snapshots=snaps)
 
     def _build(self, params: RunParams, opts: ModelOptions, qpos: np.ndarray, batch: int) -> list:
-        """Worlds of at most WORLD_SIZE robots: (client, plane, [(row, body, map, offset)]), options applied."""
+        """Worlds of at most WORLD_SIZE robots, options applied: (client, plane, [(row, body, map, offset, torqued
+        joints)], body -> row)."""
         pb, m, lay = self.pb, self.model, self.spec.layout
         worlds = []
         n_worlds = -(-batch // WORLD_SIZE)
@@ -332,6 +328,7 @@ class PyBulletBackend:
                                           physicsClientId=client)
                 if not opts.hip_kp[r, 0] > 0:
                     add_gears(pb, client, body, bmap)
-                rows.append((r, body, bmap, offset))
-            worlds.append((client, plane, rows))
+                joints = bmap.knee_joints + (bmap.hip_joints if opts.hip_kp[r, 0] > 0 else ())  # the torqued ones
+                rows.append((r, body, bmap, offset, joints))
+            worlds.append((client, plane, rows, {body: r for r, body, *_ in rows}))
         return worlds
