@@ -32,7 +32,7 @@ from ..storage.chunkstore import partial_dir
 from ..studies.cases import agreement_line, format_case_table, load_cases, precision_note, run_cases
 from ..studies.identify import best_combinations, check_map_axes, load_spec, run_identification, summary
 from ..studies.compare import format_table as format_compare, json_report as compare_json, run_compare, source_mode
-from ..core.config import JITTER_DISTS, LOOP_KEYS, MODEL_AXES, PRESETS, ConfigError, MjxsweepError, load_toml, parse_spec
+from ..core.config import JITTER_DISTS, MODEL_AXES, SPREADS, STOCHASTIC_KEYS, PRESETS, ConfigError, MjxsweepError, load_toml, parse_spec
 from ..core.grid import flat_grid
 from ..core.metrics import STATUS_TABLE
 from ..plots.maps import analytic_overlay, plot_file
@@ -92,6 +92,14 @@ def _add_sweep_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--command-loss", type=float, metavar="P", help=f"{loop}: probability that a command is lost (the "
                    "last one is held)")
     p.add_argument("--seed", type=int, metavar="S", help=f"{loop}: the seed of every cell's draws (default 0)")
+    what = {"mass_spread": "every body's mass and inertia", "k_total_spread": "K_total (the spring and the motor's "
+            "gain; λ kept)", "knee_rest_spread": "the spring's rest angle q_d", "damping_spread": "every joint's damping"}
+    for key in SPREADS:
+        p.add_argument("--" + key.replace("_", "-"), type=float, metavar="SIGMA", help=f"model spread: relative σ of "
+                       f"{what[key]}, drawn once per drop (normal, truncated at 3σ; 0 .. 0.3)")
+    p.add_argument("--samples", type=int, metavar="N", help="independently drawn drops per cell (default 1); N > 1 adds "
+                   "the outermost dimension `sample` and the per-cell p_viable, its Wilson interval and the settling "
+                   "quantiles to the file")
     p.add_argument("--chunk", type=int, metavar="N", help="configurations per device call (default: automatic)")
     p.add_argument("--max-configs", type=int, metavar="N", help="refuse a grid of more configurations than this "
                    "before anything is allocated (default 1e8)")
@@ -154,7 +162,7 @@ def _config_from_args(args: argparse.Namespace):
             overrides[key] = parse_spec(key, text)
     if args.duration is not None:
         overrides["duration_s"] = args.duration
-    for key in LOOP_KEYS:
+    for key in STOCHASTIC_KEYS:
         if getattr(args, key, None) is not None:
             overrides[key] = getattr(args, key)
     if args.chunk is not None:
@@ -227,7 +235,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 def cmd_boundary(args: argparse.Namespace) -> int:
     config = _config_from_args(args)
     search = make_search(config, along=args.along, tol=args.tol, prescan=args.prescan,
-                         split=args.split)  # before anything compiles
+                         split=args.split, p=args.p)  # before anything compiles
     args.out = args.out or f"outputs/{config.robot}_boundary.h5"
     flat_grid(search.columns)  # rounding warnings (delays, periods) now
     if not args.dry_run:
@@ -556,6 +564,9 @@ def build_parser() -> argparse.ArgumentParser:
                    "pre-scan cannot see an island narrower than its step (docs)")
     p.add_argument("--split", type=int, default=DEFAULT_SPLIT, help="parts each round splits every bracket into "
                    "(split - 1 simulations per bracket and round; 2: bisection); larger: fewer, larger batches")
+    p.add_argument("--p", type=float, default=0.95, help="with --samples N > 1: the boundary of P(viable) >= P "
+                   "(λ*_p), with its 95 %% interval from the bracket decisions of the Wilson interval's ends "
+                   "(default 0.95)")
     p.set_defaults(func=cmd_boundary)
     p = add("sensitivity", "rerun the leg's grid under each reading of what the paper leaves unstated (settling band "
             "and origin, calibration, torque bound, one-way spring): changed cells, claims", "machine", "json", "quiet",

@@ -72,6 +72,12 @@ class ModelSettings:
     encoder_resolution_deg: float = 0.0  # the sampled angle is rounded to this; 0: not quantised
     command_loss: float = 0.0  # probability that a sample's command is lost (the last one is held)
     seed: int = 0  # the draws of a cell come from this and the cell's own values
+    # Model uncertainty, drawn once per drop (relative σ of a normal, truncated at 3σ; off by default):
+    mass_spread: float = 0.0  # every body's mass and inertia
+    k_total_spread: float = 0.0  # the knee stiffness K_total: the spring and the motor's gain alike (λ is kept)
+    knee_rest_spread: float = 0.0  # the spring's rest angle q_d (the controller's set-point stays nominal)
+    damping_spread: float = 0.0  # every joint's damping
+    samples: int = 1  # independently drawn drops per cell: > 1 adds the outermost grid dimension `sample`
 
 
 @dataclasses.dataclass(frozen=True)
@@ -155,8 +161,9 @@ class SweepConfig:
     @property
     def dims(self) -> tuple[str, ...]:
         """The grid's axes in order: drop_height_m, k_total and the model options when swept (outermost, so that
-        identical neighbours still form runs), then lam, delay_ms, freq_hz, duty."""
-        return tuple(a for a in EXTRA_AXES if len(getattr(self, a)) > 1) + AXES
+        identical neighbours still form runs), then lam, delay_ms, freq_hz, duty; `sample` first of all when
+        samples > 1 (each sample is a copy of the whole grid, so a cell's samples lie one grid apart)."""
+        return ("sample",) * (self.samples > 1) + tuple(a for a in EXTRA_AXES if len(getattr(self, a)) > 1) + AXES
 
     @property
     def grid_shape(self) -> tuple[int, ...]:
@@ -179,15 +186,26 @@ class SweepConfig:
 
     @property
     def stochastic(self) -> bool:
-        """Whether any effect of the stochastic loop is on (jitter, sensor noise, quantisation, command loss)."""
-        return any(getattr(self, k) > 0 for k in LOOP_EFFECTS)
+        """Whether anything is drawn: an effect of the stochastic loop (jitter, sensor noise, quantisation, command
+        loss) or a model spread."""
+        return any(getattr(self, k) > 0 for k in (*LOOP_EFFECTS, *SPREADS))
+
+    @property
+    def spreads(self) -> bool:
+        """Whether a model spread is on (each drop draws its own mass, K_total, q_d or damping)."""
+        return any(getattr(self, k) > 0 for k in SPREADS)
+
+    @property
+    def sample(self) -> tuple[int, ...]:
+        """The sample axis' values, 0 .. samples − 1 (a grid dimension when samples > 1)."""
+        return tuple(range(self.samples))
 
     def to_dict(self, *, execution: bool = True) -> dict[str, Any]:
         """The flat keys and values (lists for axes), the robot's thresholds among them; `execution=False` leaves
-        out what does not change a result (chunk, max_configs). The stochastic loop's keys only when it is on, so a
-        deterministic config reads (and hashes) as before they existed."""
+        out what does not change a result (chunk, max_configs). The keys of what is drawn (STOCHASTIC_KEYS) only when
+        something is, so a deterministic config reads (and hashes) as before they existed."""
         flat = {name: getattr(self, name) for name in FIELDS if (execution or GROUP_OF[name] != "execution")
-                and (self.stochastic or name not in LOOP_KEYS)}
+                and (self.stochastic or name not in STOCHASTIC_KEYS)}
         flat |= self.thresholds
         return {k: list(v) if isinstance(v, tuple) else v for k, v in flat.items()}
 
@@ -195,6 +213,9 @@ class SweepConfig:
 AXES = ("lam", "delay_ms", "freq_hz", "duty")
 LOOP_EFFECTS = ("delay_jitter_ms", "sensor_noise_deg", "encoder_resolution_deg", "command_loss")
 LOOP_KEYS = (*LOOP_EFFECTS, "jitter_dist", "seed")
+SPREADS = ("mass_spread", "k_total_spread", "knee_rest_spread", "damping_spread")
+STOCHASTIC_KEYS = (*LOOP_KEYS, *SPREADS, "samples")
+MAX_SAMPLES = 100_000
 JITTER_DISTS = ("uniform", "normal")
 # (lo, hi, allowed) of the model options (axes; an empty tuple keeps the MJCF's value, only where the default is
 # empty), then of the scalar settings and criteria.
@@ -215,6 +236,8 @@ LIMITS: dict[str, tuple[float, float, str]] = {
     "encoder_resolution_deg": (0.0, 10.0, "0 .. 10 degrees (0: not quantised)"),
     "command_loss": (0.0, 0.99, "0 .. 0.99 (a probability)"),
     "seed": (0, 2**31 - 1, "0 .. 2147483647 (an integer)"),
+    **{k: (0.0, 0.3, "0 .. 0.3 (a relative σ: 0.05 is 5 %)") for k in SPREADS},
+    "samples": (1, MAX_SAMPLES, f"1 .. {MAX_SAMPLES} drops per cell (an integer)"),
     "hip_servo_kd_nms": (0.0, 10.0, "0 .. 10 Nms/rad"),
     "settle_band": (0.0, 1.0, "0 < settle_band <= 1"),
     "settle_band_m": (0.0, 1.0, "0 (relative band) or 0 < settle_band_m <= 1 m"),
@@ -299,6 +322,10 @@ def validate(config: SweepConfig) -> SweepConfig:
             raise _range_error(name, v, allowed)
     if config.jitter_dist not in JITTER_DISTS:
         raise ConfigError(f"jitter_dist: {config.jitter_dist!r} is not one of {', '.join(JITTER_DISTS)}")
+    if config.samples > 1 and not config.stochastic:
+        raise ConfigError(f"samples: {config.samples} samples of a deterministic sweep are {config.samples} identical "
+                          f"drops; turn on a loop effect ({', '.join(LOOP_EFFECTS)}) or a model spread "
+                          f"({', '.join(SPREADS)}), or use samples = 1")
     if not 0 < config.final_window_s < config.duration_s:
         raise _range_error("final_window_s", config.final_window_s, f"0 < final_window_s < duration_s ({config.duration_s} s)")
     if config.settle_band <= 0:

@@ -1,8 +1,8 @@
 """Grid axes (or a list of points) -> a flat batch of per-configuration values, delays and periods in whole
 physics steps; the runs of identical neighbours; shards of the flat range.
 
-Flat index order is C order over `config.dims` (drop_height_m, k_total and the model options when swept, then lam,
-delay, freq, duty), so `flat.reshape(config.grid_shape)` restores the axes.
+Flat index order is C order over `config.dims` (the sample index when samples > 1, drop_height_m, k_total and the
+model options when swept, then lam, delay, freq, duty), so `flat.reshape(config.grid_shape)` restores the axes.
 """
 
 from __future__ import annotations
@@ -70,6 +70,12 @@ class FlatGrid:
     k_total: np.ndarray  # (n,) float32, Nm/rad
     options: dict[str, np.ndarray] = dataclasses.field(default_factory=dict)  # MODEL_AXES -> (n,) float32; NaN =
     # the MJCF's value; a missing key = its config default (see option())
+    sample: np.ndarray | None = None  # (n,) int32 sample index of each drop (None: all 0); −1: the nominal model
+    # (the λ = 1 references: no model spread is drawn)
+
+    def sample_index(self) -> np.ndarray:
+        """(n,) int32 sample index of each row (0 where none was given)."""
+        return np.zeros(self.size, np.int32) if self.sample is None else self.sample
 
     def option(self, name: str) -> np.ndarray:
         """(n,) float32 values of a model option (NaN = the MJCF's)."""
@@ -82,19 +88,30 @@ class FlatGrid:
         return int(self.lam.shape[0])
 
     def take(self, rows: np.ndarray) -> FlatGrid:
-        return FlatGrid(**{f.name: getattr(self, f.name)[rows] for f in dataclasses.fields(self) if f.name != "options"},
-                        options={k: v[rows] for k, v in self.options.items()})
+        return FlatGrid(**{f.name: getattr(self, f.name)[rows] for f in dataclasses.fields(self)
+                           if f.name not in ("options", "sample")},
+                        options={k: v[rows] for k, v in self.options.items()},
+                        sample=None if self.sample is None else self.sample[rows])
 
     def where(self, mask: np.ndarray, other: FlatGrid) -> FlatGrid:
         """Rows of self where `mask`, else of `other` (same length)."""
         keys = set(self.options) | set(other.options)
+        both_none = self.sample is None and other.sample is None
         return FlatGrid(**{f.name: np.where(mask, getattr(self, f.name), getattr(other, f.name))
-                           for f in dataclasses.fields(self) if f.name != "options"},
-                        options={k: np.where(mask, self.option(k), other.option(k)) for k in sorted(keys)})
+                           for f in dataclasses.fields(self) if f.name not in ("options", "sample")},
+                        options={k: np.where(mask, self.option(k), other.option(k)) for k in sorted(keys)},
+                        sample=None if both_none else np.where(mask, self.sample_index(), other.sample_index()))
+
+    def with_samples(self, n: int) -> FlatGrid:
+        """Each row repeated as samples 0 .. n − 1, sample-major (row r of sample s at s·size + r), as the product
+        grid orders them."""
+        g = self.take(np.tile(np.arange(self.size), n))
+        return dataclasses.replace(g, sample=np.repeat(np.arange(n, dtype=np.int32), self.size))
 
     def cell_hash(self) -> np.ndarray:
         """(n,) uint32 of each row's values (λ, the three step counts, drop height, K_total, every model option): the
-        same cell hashes the same in any grid, chunk, shard or backend; the stochastic loop keys its draws by it."""
+        same cell hashes the same in any grid, chunk, shard or backend; the draws are keyed by it and the sample
+        index (not part of the hash)."""
         cols = [self.lam.astype(np.float32).view(np.uint32).astype(np.uint64),
                 *(getattr(self, k).astype(np.int64).astype(np.uint64) for k in ("delay_steps", "period_steps",
                                                                                 "on_steps")),
@@ -160,7 +177,8 @@ def flat_grid(config: SweepConfig) -> FlatGrid:
     per_axis = {"lam": np.array(config.lam, np.float32), "delay_ms": delay_steps(np.array(config.delay_ms) * 1e-3, dt),
                 "freq_hz": period_steps(np.array(config.freq_hz), dt), "duty": np.array(config.duty),
                 "drop_height_m": np.array(config.drop_height_m, np.float64),
-                "k_total": np.array(config.k_total, np.float32)}
+                "k_total": np.array(config.k_total, np.float32),
+                "sample": np.arange(config.samples, dtype=np.int32)}
     per_axis |= {k: np.array(getattr(config, k) or (np.nan,), np.float32) for k in MODEL_AXES}
     mesh = dict(zip(config.dims, (m.ravel() for m in np.meshgrid(*(per_axis[a] for a in config.dims), indexing="ij"))))
     flat = lambda a: mesh[a] if a in mesh else np.full(config.n_configs, per_axis[a][0])
@@ -168,13 +186,14 @@ def flat_grid(config: SweepConfig) -> FlatGrid:
     return FlatGrid(lam=flat("lam"), delay_steps=flat("delay_ms").astype(np.int32), period_steps=per,
                     on_steps=on_steps(per, flat("duty"), config.min_on_ms * 1e-3, dt),
                     drop_height_m=flat("drop_height_m"), k_total=flat("k_total"),
-                    options={k: flat(k) for k in MODEL_AXES})
+                    options={k: flat(k) for k in MODEL_AXES},
+                    sample=flat("sample").astype(np.int32) if config.samples > 1 else None)
 
 
 STORED = {"delay_ms": "delay_s"}  # axis name in the config -> in files (delays are stored in seconds)
 AXIS_UNITS = {"lam": "1", "delay_s": "s", "freq_hz": "Hz", "duty": "1", "drop_height_m": "m", "k_total": "Nm/rad",
               "active_gain": "1", "active_kd_nms": "Nms/rad", "spring_one_way": "1", "knee_damping_nms": "Nms/rad",
-              "floor_friction": "1", "floor_restitution": "1", "hip_servo_kp": "Nm/rad"}
+              "floor_friction": "1", "floor_restitution": "1", "hip_servo_kp": "Nm/rad", "sample": "1"}
 
 
 def axis_values(config: SweepConfig) -> dict[str, np.ndarray]:
@@ -195,13 +214,14 @@ def run_starts(grid: FlatGrid, lo: int = 0, hi: int | None = None) -> np.ndarray
     Two neighbouring configurations (C order) are the same simulation when their λ and whole-step delay, period and
     motor window agree: e.g. every duty at 1 kHz (the window is one step), or duties that round to the same window.
     At λ = 1 the motor is off (K_active = 0), so delay, rate and duty do not matter at all. The drop height,
-    K_total and the model options must agree too. The sweep simulates the first configuration of each run and copies its metrics to the
+    K_total, the model options and the sample index must agree too (two samples are two drops). The sweep simulates the first configuration of each run and copies its metrics to the
     rest of the run.
     """
     hi = grid.size if hi is None else hi
     motor_off = grid.lam[lo:hi] == 1.0
     key = np.concatenate([np.stack([grid.lam[lo:hi]] + [np.where(motor_off, 0, a[lo:hi]) for a in (
-        grid.delay_steps, grid.period_steps, grid.on_steps)]), grid.model_key()[lo:hi].T])
+        grid.delay_steps, grid.period_steps, grid.on_steps)] + [grid.sample_index()[lo:hi]]),
+        grid.model_key()[lo:hi].T])
     new = np.ones(hi - lo, bool)
     new[1:] = (key[:, 1:] != key[:, :-1]).any(axis=0)
     return lo + np.flatnonzero(new).astype(np.int64)

@@ -66,6 +66,24 @@ def cell_key(seed: int, cell: int) -> jax.Array:
     return jax.random.key_data(jax.random.fold_in(jax.random.key(seed, impl="threefry2x32"), cell))
 
 
+def drop_keys(seed: int, cell: jax.Array, sample: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """The two keys of one drop (uint32 (2,) each): its loop's (every sample k's draws) and its model's (the spreads),
+    from the seed, the cell's hash and the drop's sample index, nothing else."""
+    key = jax.random.fold_in(jax.random.wrap_key_data(cell_key(seed, cell), impl="threefry2x32"), sample)
+    loop, model = jax.random.split(key)
+    return jax.random.key_data(loop), jax.random.key_data(model)
+
+
+N_SPREADS = 4  # the model spreads' draws, in this order: mass, K_total, q_d, damping
+
+
+def spread_draws(model_key: jax.Array) -> jax.Array:
+    """A drop's standard normal draws of its model spreads, truncated to ±3 (N_SPREADS,): the relative change of
+    each is its σ times its draw."""
+    return jax.random.truncated_normal(jax.random.wrap_key_data(model_key, impl="threefry2x32"), -3.0, 3.0,
+                                       (N_SPREADS,), jnp.float32)
+
+
 def _keys(noise: LoopNoise, k: jax.Array) -> tuple[jax.Array, jax.Array, jax.Array]:
     """Sample k's three keys: its jitter's, its angle noise's (before the channel) and its loss's."""
     key = jax.random.fold_in(jax.random.wrap_key_data(noise.key, impl="threefry2x32"), k)

@@ -18,6 +18,7 @@ import numpy as np
 from tqdm import tqdm
 
 from ..core.config import ConfigError, SweepConfig
+from ..core.samples import reduce_metrics
 from ..core.grid import AXIS_UNITS, FlatGrid, axis_values, points, shard_range
 from ..robots import Robot, get_robot
 from ..storage.chunkstore import BatchStore, ChunkStore, batch_key
@@ -119,6 +120,14 @@ class SweepResult:
     def __getitem__(self, name: str) -> np.ndarray:
         """A metric in the result's shape: `res["viable"]` is `res.metrics["viable"].reshape(res.shape)`."""
         return np.asarray(self.metrics[name]).reshape(self.shape)
+
+    def probabilities(self) -> dict[str, np.ndarray]:
+        """Per cell, over the dimensions after `sample`: P(viable) (`p_viable`), its Wilson 95 % interval
+        (`p_viable_lo`, `p_viable_hi`), `n_viable`, the settling time's mean and quantiles (core/samples.py); a
+        result without samples is refused."""
+        if self.dims[:1] != ("sample",):
+            raise ConfigError("probabilities: this result has no sample dimension; run it with samples > 1")
+        return reduce_metrics(self.metrics, self.shape)
 
     def to_xarray(self):
         """An xarray.Dataset: each metric over the labelled dimensions, with units and descriptions, and the

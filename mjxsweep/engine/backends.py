@@ -18,11 +18,11 @@ import mujoco
 import numpy as np
 
 from ._mjx import mjx
-from ..core.config import ConfigError, SweepConfig
+from ..core.config import SPREADS, ConfigError, SweepConfig  # SPREADS: spread_draws' order
 from ..core.controller import ControlParams
 from .fast_step import FastOptions
 from ..core.grid import FlatGrid, period_steps
-from ..core.loop_noise import LoopNoise, cell_key
+from ..core.loop_noise import LoopNoise, drop_keys, spread_draws
 from ..core.metrics import Accumulators, Criteria
 from .pybullet_backend import PyBulletBackend, available as pybullet_available, require as require_pybullet, \
     version as pybullet_version
@@ -62,7 +62,7 @@ def prepare(config: SweepConfig, robot: Robot, history_len: int, platform_name: 
                    final_steps=max(1, int(round(config.final_window_s / config.timestep_s))), dt=config.timestep_s,
                    record=record, snapshot_steps=snapshot_steps,
                    fast=FastOptions(unroll_line_search=platform_name != "cpu"),  # CPU: 1.6x slower unrolled
-                   candidates=candidates)
+                   candidates=candidates, spreads=config.spreads)
     return Simulator(mj_model=mj_model, qpos0=qpos0, spec=spec)
 
 
@@ -102,30 +102,66 @@ def loop_bounds(config: SweepConfig) -> tuple[int, int]:
     return jitter, 2 * jitter // max(p_min, 1) + 2
 
 
-def loop_noise(config: SweepConfig, grid: FlatGrid) -> LoopNoise:
-    """The stochastic loop's traced parameters of a flat batch: each row keyed by the seed and its own values."""
+@jax.jit
+def _drop_keys(seed, cells, samples):
+    return jax.vmap(drop_keys, in_axes=(None, 0, 0))(seed, cells, samples)
+
+
+_spread_draws = jax.jit(jax.vmap(spread_draws))
+
+
+def keys_of(config: SweepConfig, grid: FlatGrid) -> tuple[np.ndarray, np.ndarray]:
+    """Each row's loop and model keys ((n, 2) uint32 each): from the seed, the row's own values (FlatGrid.cell_hash)
+    and its sample index; zeros when nothing is drawn."""
+    if not config.stochastic:
+        z = np.zeros((grid.size, 2), np.uint32)
+        return z, z
+    loop, model = _drop_keys(np.uint32(config.seed), grid.cell_hash(),
+                             np.maximum(grid.sample_index(), 0).astype(np.uint32))
+    return np.asarray(loop), np.asarray(model)
+
+
+def loop_noise(config: SweepConfig, grid: FlatGrid, keys: np.ndarray | None = None) -> LoopNoise:
+    """The stochastic loop's traced parameters of a flat batch: each row keyed by its own loop key (keys_of)."""
     n = grid.size
     jitter, _ = loop_bounds(config)
     steps = config.delay_jitter_ms * 1e-3 / config.timestep_s
     full = lambda x, t=np.float32: jnp.asarray(np.full(n, x, t))
-    keys = jax.vmap(lambda h: cell_key(config.seed, h))(jnp.asarray(grid.cell_hash())) if config.stochastic else \
-        jnp.zeros((n, 2), jnp.uint32)
-    return LoopNoise(key=keys, jitter_steps=full(steps if config.jitter_dist == "normal" else jitter),
+    keys = keys_of(config, grid)[0] if keys is None else keys
+    return LoopNoise(key=jnp.asarray(keys), jitter_steps=full(steps if config.jitter_dist == "normal" else jitter),
                      jitter_normal=full(config.jitter_dist == "normal", bool), jitter_max=full(jitter, np.int32),
                      noise_rad=full(math.radians(config.sensor_noise_deg)),
                      resolution_rad=full(math.radians(config.encoder_resolution_deg)), loss=full(config.command_loss))
 
 
+def model_scales(config: SweepConfig, grid: FlatGrid, keys: np.ndarray | None = None) -> dict[str, np.ndarray]:
+    """Each row's relative model: key -> (n,) float32 factor 1 + σ·ε (ε: the drop's truncated normal draw); 1 for
+    every spread that is off and for the nominal rows (sample −1, the λ = 1 references)."""
+    n = grid.size
+    if not config.spreads:
+        return {k: np.ones(n, np.float32) for k in SPREADS}
+    keys = keys_of(config, grid)[1] if keys is None else keys
+    eps = np.array(_spread_draws(keys))
+    eps[grid.sample_index() < 0] = 0.0
+    sigma = np.array([getattr(config, k) for k in SPREADS], np.float32)
+    scale = (1.0 + sigma * eps).astype(np.float32)
+    return {k: scale[:, i] for i, k in enumerate(SPREADS)}
+
+
 def run_params(config: SweepConfig, grid: FlatGrid) -> RunParams:
-    """Traced parameters (leaves of shape (n,)) of a flat batch."""
-    lam, k = grid.lam.astype(np.float32), grid.k_total.astype(np.float32)
+    """Traced parameters (leaves of shape (n,)) of a flat batch, each drop's model spreads applied."""
+    loop_keys, model_keys = keys_of(config, grid)
+    scales = model_scales(config, grid, model_keys)
+    lam = grid.lam.astype(np.float32)
+    k = grid.k_total.astype(np.float32) * scales["k_total_spread"] if config.spreads else grid.k_total.astype(np.float32)
     full = lambda x: jnp.asarray(np.full(lam.shape, x, np.float32))
     opt = lambda name: jnp.asarray(grid.option(name), jnp.float32)
+    q_ref = np.full(lam.shape, math.radians(config.knee_rest_deg), np.float32)
     return RunParams(
         k_passive=jnp.asarray(lam * k),
         control=ControlParams(k_active=jnp.asarray((1.0 - lam) * k * grid.option("active_gain")),
                               d_active=jnp.asarray((1.0 - lam) * grid.option("active_kd_nms")),
-                              q_ref=full(math.radians(config.knee_rest_deg)),
+                              q_ref=jnp.asarray(q_ref),
                               delay_steps=jnp.asarray(grid.delay_steps, jnp.int32),
                               period_steps=jnp.asarray(grid.period_steps, jnp.int32),
                               on_steps=jnp.asarray(grid.on_steps, jnp.int32), torque_limit=full(config.torque_limit_nm)),
@@ -133,8 +169,10 @@ def run_params(config: SweepConfig, grid: FlatGrid) -> RunParams:
         options=ModelOptions(one_way=opt("spring_one_way"), knee_damping=opt("knee_damping_nms"),
                              floor_friction=opt("floor_friction"), floor_restitution=opt("floor_restitution"),
                              hip_kp=opt("hip_servo_kp"), hip_kd=full(config.hip_servo_kd_nms),
-                             hip_limit=full(config.torque_limit_nm)),
-        noise=loop_noise(config, grid))
+                             hip_limit=full(config.torque_limit_nm), mass_scale=jnp.asarray(scales["mass_spread"]),
+                             damping_scale=jnp.asarray(scales["damping_spread"])),
+        noise=loop_noise(config, grid, loop_keys),
+        q_spring=jnp.asarray(q_ref * scales["knee_rest_spread"]) if config.spreads else jnp.asarray(q_ref))
 
 
 @functools.partial(jax.jit, static_argnames=("spec",))

@@ -45,9 +45,12 @@ def native_model(robot: Robot, path=None, timestep_s: float | None = None) -> mu
 
 
 def option_model(model: mujoco.MjModel, layout, knee_damping: float, floor_friction: float,
-                 floor_restitution: float, hip_servo: bool) -> mujoco.MjModel:
+                 floor_restitution: float, hip_servo: bool, mass_scale: float = 1.0, damping_scale: float = 1.0
+                 ) -> mujoco.MjModel:
     """A copy of `model` with one configuration's model options (NaN keeps the MJCF's value; rollout.with_options
-    is the MJX twin). A hip servo disables the equalities (check_release ensures they are the hip couplings)."""
+    is the MJX twin). A hip servo disables the equalities (check_release ensures they are the hip couplings). The
+    model spreads scale every body's mass and inertia and every joint's damping; the derived constants
+    (mj_setConst's invweight0 and the like) stay the nominal model's, as in MJX."""
     m = copy.copy(model)
     kd, fp = list(layout.knee_dof), list(layout.floor_pairs)
     if not np.isnan(knee_damping):
@@ -58,6 +61,11 @@ def option_model(model: mujoco.MjModel, layout, knee_damping: float, floor_frict
         m.pair_solref[fp, 1] = restitution_ratio(np.float64(floor_restitution), np)
     if hip_servo:
         m.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_EQUALITY
+    if mass_scale != 1.0:
+        m.body_mass[:] = m.body_mass * np.float32(mass_scale)  # float32 factors, as MJX multiplies them
+        m.body_inertia[:] = m.body_inertia * np.float32(mass_scale)
+    if damping_scale != 1.0:
+        m.dof_damping[:] = m.dof_damping * np.float32(damping_scale)
     return m
 
 
@@ -93,7 +101,7 @@ class NativeBackend:
         qpos = lambda s: s[:, 1:1 + nq]
         qvel = lambda s: s[:, 1 + nq:1 + nq + nv]
         col = lambda x: np.asarray(x, np.float64)[:, None]
-        k_p, q_ref = col(params.k_passive), col(params.control.q_ref)
+        k_p, q_ref = col(params.k_passive), col(params.q_spring)
         opts = ModelOptions(*(col(x) for x in params.options))
         models = self._models(opts)
         hip_servo = bool((opts.hip_kp > 0).any())
@@ -138,13 +146,14 @@ class NativeBackend:
     def _models(self, opts: ModelOptions) -> list[mujoco.MjModel]:
         """One MjModel per configuration: the shared one, or a copy per distinct set of model options."""
         keys = np.nan_to_num(np.concatenate([opts.knee_damping, opts.floor_friction, opts.floor_restitution,
-                                             opts.hip_kp > 0], axis=1), nan=-1.0)
-        made: dict[tuple, mujoco.MjModel] = {(-1.0, -1.0, -1.0, 0.0): self.model}  # every option the MJCF's
+                                             opts.hip_kp > 0, opts.mass_scale, opts.damping_scale], axis=1), nan=-1.0)
+        made: dict[tuple, mujoco.MjModel] = {(-1.0, -1.0, -1.0, 0.0, 1.0, 1.0): self.model}  # every option the MJCF's
         out = []
         for row, key in enumerate(map(tuple, keys)):
             if key not in made:
                 made[key] = option_model(self.model, self.spec.layout, float(opts.knee_damping[row, 0]),
                                          float(opts.floor_friction[row, 0]), float(opts.floor_restitution[row, 0]),
-                                         bool(opts.hip_kp[row, 0] > 0))
+                                         bool(opts.hip_kp[row, 0] > 0), float(opts.mass_scale[row, 0]),
+                                         float(opts.damping_scale[row, 0]))
             out.append(made[key])
         return out

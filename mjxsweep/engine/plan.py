@@ -154,7 +154,7 @@ ACTIVE_LAW = ("active_gain", "active_kd_nms")  # options that act only through t
 
 def reference_pass(config: SweepConfig, grid: FlatGrid) -> tuple[FlatGrid | None, np.ndarray | None]:
     """The λ = 1 runs the verdict needs: one per distinct model (drop height, K_total, the model options but the
-    active law's, which a λ = 1 run does not use) of the grid, and each configuration's index among them (None when
+    active law's, which a λ = 1 run does not use) of the grid, each the nominal model (sample −1: no model spread), and each configuration's index among them (None when
     all share reference 0). None, None for an absolute band."""
     if config.settle_band_m > 0:
         return None, None
@@ -169,7 +169,8 @@ def reference_pass(config: SweepConfig, grid: FlatGrid) -> tuple[FlatGrid | None
     models = grid.take(first)
     passive = {k: v for k, v in models.options.items() if k not in ACTIVE_LAW}
     return dataclasses.replace(models, lam=np.ones(n, np.float32), delay_steps=np.zeros(n, np.int32),
-                               period_steps=ones, on_steps=ones, options=passive), ref_of
+                               period_steps=ones, on_steps=ones, options=passive,
+                               sample=np.full(n, -1, np.int32)), ref_of
 
 
 def plan_history_len(grid: FlatGrid, refs: FlatGrid | None) -> int:

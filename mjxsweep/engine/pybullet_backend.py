@@ -26,7 +26,7 @@ import numpy as np
 from ..core.config import ConfigError
 from ..core.grid import FlatGrid
 from ..robots.base import Layout, ModelError
-from .native import _init, _post, _pre
+from .native import _init, _post, _pre, option_model
 from .rollout import MAX_SPEED, ModelOptions, RunOutput, RunParams, RunSpec, hip_torques, spring_torque
 
 WORLD_SIZE = 32  # robots per PyBullet world: its step cost per robot grows with the world (4x at 300; measured)
@@ -252,7 +252,7 @@ class PyBulletBackend:
         batch = len(drop_height)
         col = lambda x: np.asarray(x, np.float64)[:, None]
         opts = ModelOptions(*(col(x) for x in params.options))
-        k_p, q_ref = col(params.k_passive), col(params.control.q_ref)
+        k_p, q_ref = col(params.k_passive), col(params.q_spring)
         qpos = np.tile(self.qpos0.astype(np.float64), (batch, 1))
         qpos[:, lay.height_qpos] = drop_height
         qvel = np.zeros((batch, m.nv))
@@ -314,7 +314,10 @@ class PyBulletBackend:
             rows = []
             for k, r in enumerate(range(w * WORLD_SIZE, min(batch, (w + 1) * WORLD_SIZE))):
                 offset = (SPACING_M * (k % 8), SPACING_M * (k // 8))
-                body, bmap = body_from_mjcf(pb, client, m, lay, offset)
+                mass_scale, damping_scale = float(opts.mass_scale[r, 0]), float(opts.damping_scale[r, 0])
+                scaled = m if mass_scale == damping_scale == 1.0 else option_model(  # the model spreads
+                    m, lay, np.nan, np.nan, np.nan, False, mass_scale, damping_scale)
+                body, bmap = body_from_mjcf(pb, client, scaled, lay, offset)
                 set_state(pb, client, body, bmap, qpos[r], offset)
                 friction = float(m.pair_friction[lay.floor_pairs[0], 0]) if lay.floor_pairs else 1.0
                 if not np.isnan(opts.floor_friction[r, 0]):
@@ -324,7 +327,7 @@ class PyBulletBackend:
                     pb.changeDynamics(body, link, lateralFriction=friction, restitution=e, physicsClientId=client)
                 if not np.isnan(opts.knee_damping[r, 0]):
                     for j in bmap.knee_joints:
-                        pb.changeDynamics(body, j, jointDamping=float(opts.knee_damping[r, 0]),
+                        pb.changeDynamics(body, j, jointDamping=float(opts.knee_damping[r, 0]) * damping_scale,
                                           physicsClientId=client)
                 if not opts.hip_kp[r, 0] > 0:
                     add_gears(pb, client, body, bmap)

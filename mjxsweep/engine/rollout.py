@@ -39,6 +39,8 @@ class ModelOptions(NamedTuple):
     # each hip at −knee/2
     hip_kd: jax.Array  # Nms/rad, the servo's velocity gain
     hip_limit: jax.Array  # Nm, the servo's torque bound
+    mass_scale: jax.Array  # every body's mass and inertia times this (a model spread; applied when RunSpec.spreads)
+    damping_scale: jax.Array  # every joint's damping times this (a model spread; applied when RunSpec.spreads)
 
 
 class RunParams(NamedTuple):
@@ -49,6 +51,7 @@ class RunParams(NamedTuple):
     drop_height: jax.Array  # m, the height signal at release
     options: ModelOptions  # the model options
     noise: LoopNoise  # the stochastic loop (used only when RunSpec.candidates > 0)
+    q_spring: jax.Array  # rad, the passive spring's rest angle (the controller's q_ref but for a q_d spread)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -66,6 +69,7 @@ class RunSpec:
     unroll: int = 1  # physics steps per scan iteration (a GPU launch-overhead knob)
     fast: FastOptions | None = FastOptions()  # fast_step substitutions (None: plain MJX)
     candidates: int = 0  # > 0: the stochastic loop (loop_noise), with this many samples that can arrive per step
+    spreads: bool = False  # apply ModelOptions' mass and damping scales (a model spread is on)
 
 
 class RunOutput(NamedTuple):
@@ -104,12 +108,15 @@ def knee_torques(params: RunParams, ctrl: ControllerState | NoisyState, q: jax.A
                                                                              qd, channels)
     else:
         ctrl, motor = jax.vmap(controller_step, in_axes=(None, 0, 0, 0))(params.control, ctrl, q, qd)
-    spring = spring_torque(params.k_passive, params.control.q_ref, params.options.one_way, q)
+    spring = spring_torque(params.k_passive, params.q_spring, params.options.one_way, q)
     return ctrl, motor, spring + motor.torque
 
 
-def with_options(model: mjx.Model, data: mjx.Data, opts: ModelOptions, layout: Layout) -> tuple[mjx.Model, mjx.Data]:
-    """The model and release state with a configuration's options set (a NaN option keeps the MJCF's value)."""
+def with_options(model: mjx.Model, data: mjx.Data, opts: ModelOptions, layout: Layout, spreads: bool = False
+                 ) -> tuple[mjx.Model, mjx.Data]:
+    """The model and release state with a configuration's options set (a NaN option keeps the MJCF's value), and
+    with `spreads` its mass and damping scales (the derived constants, such as the constraints' invweight0, stay
+    the nominal model's, as in native.option_model)."""
     keep = lambda option, new, old: jnp.where(jnp.isnan(option), old, new)
     kd, fp = np.array(layout.knee_dof), np.array(layout.floor_pairs, int)
     damping = model.dof_damping.at[kd].set(keep(opts.knee_damping, opts.knee_damping, model.dof_damping[kd]))
@@ -118,6 +125,10 @@ def with_options(model: mjx.Model, data: mjx.Data, opts: ModelOptions, layout: L
     solref = model.pair_solref.at[fp, 1].set(keep(opts.floor_restitution, restitution_ratio(opts.floor_restitution),
                                                   model.pair_solref[fp, 1]))
     model = model.replace(dof_damping=damping, pair_friction=friction, pair_solref=solref)
+    if spreads:
+        model = model.replace(body_mass=model.body_mass * opts.mass_scale,
+                              body_inertia=model.body_inertia * opts.mass_scale,
+                              dof_damping=model.dof_damping * opts.damping_scale)
     eq = np.array(layout.hip_equalities, int)
     data = data.replace(eq_active=data.eq_active.at[eq].set(data.eq_active[eq] & (opts.hip_kp <= 0)))
     return model, data
@@ -163,7 +174,7 @@ def rollout(model: mjx.Model, data0: mjx.Data, params: RunParams, spec: RunSpec)
     kq, kd = np.array(lay.knee_qpos), np.array(lay.knee_dof)
     hq, hd = np.array(lay.hip_qpos), np.array(lay.hip_dof)
     data0 = data0.replace(qpos=data0.qpos.at[lay.height_qpos].set(params.drop_height))
-    model, data0 = with_options(model, data0, params.options, lay)
+    model, data0 = with_options(model, data0, params.options, lay, spec.spreads)
 
     f32 = lambda x: x.astype(jnp.float32)  # the controller and metric stages are float32 (as on MuJoCo C); the
     # physics is in JAX's default float type (float64 under jax_enable_x64: a precision check of MJX itself)

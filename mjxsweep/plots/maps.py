@@ -101,6 +101,81 @@ def plot_panels(data: dict[str, Any], path: Path, boundary: np.ndarray | None = 
     return path
 
 
+PROBABILITY_LEVELS = (0.5, 0.95)  # the contours drawn on P(viable) maps
+
+
+def _cells(data: dict[str, Any], name: str) -> np.ndarray:
+    """A per-cell dataset of a samples file (no sample dimension), at the first value of any swept model axis."""
+    a = np.asarray(data["metrics"][name])
+    return a[(0,) * (a.ndim - 4)]
+
+
+def draw_probability(ax, delay_ms: np.ndarray, lam: np.ndarray, p: np.ndarray,
+                     levels: tuple[float, ...] = PROBABILITY_LEVELS):
+    """One λ × delay map of P(viable) (arrays (lam, delay)), with contours at `levels`."""
+    mesh = ax.pcolormesh(_edges(delay_ms), _edges(lam), p, cmap="cividis", vmin=0.0, vmax=1.0, shading="flat")
+    if lam.size > 1 and delay_ms.size > 1 and np.ptp(p) > 0:
+        cs = ax.contour(delay_ms, lam, p, levels=list(levels), colors=["w", "crimson"][:len(levels)],
+                        linewidths=1.0)
+        ax.clabel(cs, fontsize=6, fmt="%.2g")
+    return mesh
+
+
+def plot_probability_panels(data: dict[str, Any], path: Path, max_cols: int = 5, max_rows: int = 4,
+                            fig: Figure | None = None) -> Path:
+    """Duty (rows) × frequency (columns) panels of P(viable) over λ × delay, from a samples file."""
+    lam, delay, freq, duty = (data["axes"][k] for k in ("lam", "delay_s", "freq_hz", "duty"))
+    delay = delay * 1e3
+    p = _cells(data, "p_viable")
+    n = len(data["axes"]["sample"])
+    cols, rows = spread(freq.size, max_cols), spread(duty.size, max_rows)
+    fig = fig if fig is not None else Figure(figsize=(2.6 * cols.size + 1.2, 2.3 * rows.size + 0.8), layout="constrained")
+    axes = fig.subplots(rows.size, cols.size, sharex=True, sharey=True, squeeze=False)
+    mesh = None
+    for i, r in enumerate(rows):
+        for j, c in enumerate(cols):
+            ax = axes[i, j]
+            mesh = draw_probability(ax, delay, lam, p[:, :, c, r])
+            ax.set_title(f"{freq[c]:.4g} Hz, DC {duty[r]:.0%}", fontsize=9)
+            if i == rows.size - 1:
+                ax.set_xlabel("delay (ms)")
+            if j == 0:
+                ax.set_ylabel(r"$\lambda$")
+    fig.colorbar(mesh, ax=axes, label=f"P(viable) of {n} drops per cell; contours 0.5 (white), 0.95 (red)", shrink=0.8)
+    write_figure(fig, path, dpi=110)
+    return path
+
+
+def plot_probability_beside(deterministic: dict[str, Any], sampled: dict[str, Any], path: Path, duty_index: int = -1,
+                            max_cols: int = 5, title: str = "") -> Path:
+    """Per rate (columns): the deterministic map (top) above P(viable) of the sampled file (bottom), at one duty;
+    both files over the same λ, delay, rate and duty axes."""
+    lam, delay, freq, duty, settle, viable = _grid(deterministic)
+    for k in ("lam", "delay_s", "freq_hz", "duty"):
+        if not np.allclose(deterministic["axes"][k], sampled["axes"][k]):
+            raise ConfigError(f"{k}: the two files' axes differ; give a deterministic and a sampled file of one grid")
+    p = _cells(sampled, "p_viable")
+    d = duty_index % duty.size
+    cols = spread(freq.size, max_cols)
+    fig = Figure(figsize=(2.6 * cols.size + 1.4, 5.0), layout="constrained")
+    axes = fig.subplots(2, cols.size, sharex=True, sharey=True, squeeze=False)
+    vmax = float(deterministic["config"]["max_settling_s"])
+    top = bottom = None
+    for j, c in enumerate(cols):
+        top = draw_map(axes[0, j], delay, lam, settle[:, :, c, d], viable[:, :, c, d], vmax=vmax)
+        axes[0, j].set_title(f"{freq[c]:.4g} Hz, DC {duty[d]:.0%}", fontsize=9)
+        bottom = draw_probability(axes[1, j], delay, lam, p[:, :, c, d])
+        axes[1, j].set_xlabel("delay (ms)")
+    axes[0, 0].set_ylabel("deterministic\n" + r"$\lambda$")
+    axes[1, 0].set_ylabel("P(viable)\n" + r"$\lambda$")
+    fig.colorbar(top, ax=axes[0, :], label="settling (s); grey: failed", shrink=0.9)
+    fig.colorbar(bottom, ax=axes[1, :], label=f"P(viable), {len(sampled['axes']['sample'])} drops", shrink=0.9)
+    if title:
+        fig.suptitle(title, fontsize=9)
+    write_figure(fig, path, dpi=110)
+    return path
+
+
 def plot_trajectories(data: dict[str, Any], path: Path, max_lines: int = 8, fig: Figure | None = None) -> Path:
     """Hip height over time for kept configurations (viable coloured, failed grey) and the λ = 1 reference."""
     tr = data.get("trajectories")
@@ -144,7 +219,8 @@ def analytic_overlay(data: dict[str, Any]) -> tuple[np.ndarray | None, list[dict
 
 
 def plot_file(path: str | Path, out_dir: str | Path | None = None, overlay: bool = True) -> list[Path]:
-    """Redraw every figure of a results file into `out_dir` (default: next to the file).
+    """Redraw every figure of a results file into `out_dir` (default: next to the file); a samples file adds its
+    P(viable) panels (its maps are those of sample 0).
 
     With `overlay`, the analytic stability boundary (dashed red: stable to its left/above) is drawn on the maps.
     """
@@ -154,6 +230,9 @@ def plot_file(path: str | Path, out_dir: str | Path | None = None, overlay: bool
     make_dir(out_dir, "out_dir")
     stem = path.stem
     boundary = analytic_overlay(data)[0] if overlay else None
-    return [plot_map_at(data, out_dir / f"{stem}_map.png", boundary=boundary),
-            plot_panels(data, out_dir / f"{stem}_panels.png", boundary=boundary),
-            plot_trajectories(data, out_dir / f"{stem}_trajectories.png")]
+    figures = [plot_map_at(data, out_dir / f"{stem}_map.png", boundary=boundary),
+               plot_panels(data, out_dir / f"{stem}_panels.png", boundary=boundary),
+               plot_trajectories(data, out_dir / f"{stem}_trajectories.png")]
+    if "p_viable" in data["metrics"]:  # a samples file: its maps above are sample 0's
+        figures.append(plot_probability_panels(data, out_dir / f"{stem}_p_viable.png"))
+    return figures

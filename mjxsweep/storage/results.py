@@ -33,6 +33,7 @@ import numpy as np
 from ..core.config import MjxsweepError, SweepConfig
 from ..core.grid import AXIS_UNITS, STORED, axis_values
 from ..core.metrics import METRICS, STATUS_TABLE
+from ..core.samples import SPECS as SAMPLE_SPECS, reduce_metrics
 from ..robots import Robot, get_robot, make_config
 from .labelled import write_labelled, write_scale
 from .lock import OutputLock, StorageError
@@ -300,6 +301,9 @@ def write_results(path: Path, config: SweepConfig, metrics: dict[str, np.ndarray
             for name, sub in zip(dims, np.unravel_index(idx, config.grid_shape)):
                 g.create_dataset(name, data=axes[name][sub])
             g.create_dataset("hip_height_m", data=np.stack([trajectories[i] for i in idx]).astype(np.float32))
+        if dims[:1] == ("sample",):  # the drops' probabilities per cell, over the cell's axes
+            for name, data in reduce_metrics(metrics, config.grid_shape).items():
+                write_labelled(fh, name, data, list(dims[1:]), *SAMPLE_SPECS[name], compress=True)
 
     specs = metric_specs(robot or get_robot(config.robot))
     return write_gridded(path, FORMAT, axes, AXIS_UNITS, metrics, specs, STATUS_TABLE,

@@ -32,6 +32,7 @@ import json
 import math
 import os
 import time
+import warnings
 from pathlib import Path
 from typing import Any, Iterator
 
@@ -42,6 +43,7 @@ from tqdm import tqdm
 from ..core.config import ConfigError, SweepConfig
 from ..core.grid import AXIS_UNITS, FlatGrid, axis_values, delay_steps, flat_grid
 from ..core.metrics import STATUS_TABLE
+from ..core.samples import Z_95, wilson
 from ..engine import Machine, estimate, run_stored, select, validate
 from ..robots import get_robot
 from ..storage import (BatchStore, H5_ERRORS, StorageError, batch_job_to_file, check_sealed, config_digest,
@@ -65,6 +67,12 @@ class Search:
     tol: float = 1e-3
     prescan: int = 11
     split: int = DEFAULT_SPLIT
+    p: float = 0.95  # with samples > 1: the landing probability a value must reach (VERDICTS)
+
+    @property
+    def samples(self) -> int:
+        """Drops per simulated value (config.samples); > 1 searches λ*_p, the boundary of P(viable) ≥ p."""
+        return self.config.samples
 
     @property
     def axis(self) -> str:
@@ -72,8 +80,9 @@ class Search:
 
     @property
     def columns(self) -> SweepConfig:
-        """The config of the columns: the searched axis collapsed to its first value."""
-        return self.config.replace(**{self.axis: (getattr(self.config, self.axis)[0],)})
+        """The config of the columns: the searched axis collapsed to its first value, one sample (a value's drops
+        are added per batch, `_batch`)."""
+        return self.config.replace(**{self.axis: (getattr(self.config, self.axis)[0],), "samples": 1})
 
     @property
     def column_dims(self) -> tuple[str, ...]:
@@ -144,8 +153,8 @@ class Search:
 
     @property
     def grid_equivalent(self) -> int:
-        """Simulations a plain grid at step `tol` over the same range and columns would need."""
-        return self.n_columns * self.lattice().size
+        """Simulations a plain grid at step `tol` over the same range and columns (and samples) would need."""
+        return self.n_columns * self.lattice().size * self.samples
 
 
 def split_points(lo, hi, split: int) -> np.ndarray:
@@ -156,8 +165,10 @@ def split_points(lo, hi, split: int) -> np.ndarray:
 
 
 def make_search(config: SweepConfig, *, along: str = "lam", tol: float | None = None, prescan: int = 11,
-                split: int = DEFAULT_SPLIT) -> Search:
+                split: int = DEFAULT_SPLIT, p: float = 0.95) -> Search:
     """Validate the search before anything compiles (errors name the field and the allowed range)."""
+    if isinstance(p, bool) or not isinstance(p, (int, float)) or not 0 < p < 1:
+        raise ConfigError(f"p: {p!r} is out of range; allowed: 0 < p < 1 (the landing probability of λ*_p)")
     if along not in ALONG:
         raise ConfigError(f"along: {along!r} is not one of {', '.join(ALONG)}")
     if isinstance(prescan, bool) or not isinstance(prescan, int) or not 2 <= prescan <= MAX_PRESCAN:
@@ -170,18 +181,23 @@ def make_search(config: SweepConfig, *, along: str = "lam", tol: float | None = 
     if not isinstance(tol, (int, float)) or isinstance(tol, bool) or not math.isfinite(tol) or not 0 < tol <= top:
         unit = "" if along == "lam" else " ms"
         raise ConfigError(f"tol: {tol!r} is out of range; allowed: 0 < tol <= {top:g}{unit}")
-    search = Search(config=config, along=along, tol=float(tol), prescan=prescan, split=split)
+    search = Search(config=config, along=along, tol=float(tol), prescan=prescan, split=split, p=float(p))
     lo, hi = search.span()
     if not hi > lo:
         raise ConfigError(f"{search.axis}: the searched range is a single value ({lo:g}); give at least two values "
                           "(its minimum and maximum are the range)")
     if (hi - lo) / search.unit > MAX_LATTICE:
         raise ConfigError(f"tol: {tol!r} is out of range for this range; allowed: tol >= range / {MAX_LATTICE:.0e}")
-    n = search.n_columns * search.prescan_values().size
+    n = search.n_columns * search.prescan_values().size * search.samples
     if n > config.max_configs:
         raise ConfigError(f"max_configs: the pre-scan has {n} configurations, more than max_configs "
                           f"({config.max_configs}); raise it on purpose or search fewer columns")
     validate(search.columns)
+    n = search.samples
+    if n > 1 and n / (n + Z_95**2) < search.p:  # the Wilson lower end of n viable drops of n
+        warnings.warn(f"samples: {n} drops per value cannot show P(viable) >= {search.p:g} at 95 % (all {n} viable "
+                      f"give a Wilson lower end of {n / (n + Z_95**2):.3f}), so the interval's upper end stays NaN; "
+                      f"{math.ceil(search.p * Z_95**2 / (1 - search.p))} drops can", stacklevel=2)
     return search
 
 
@@ -205,14 +221,17 @@ def prescan_grid(search: Search) -> FlatGrid:
 
 def _simulate(search: Search, grid: FlatGrid, label: str, *, store: BatchStore | None, machine: Machine,
               stats: dict[str, Any]) -> np.ndarray:
-    """Viable (n,) of one batch, from the store when it was finished before."""
-    stored, reused = run_stored(store, label, search.columns, grid, lambda res: {
-        "viable": np.asarray(res.metrics["viable"], bool),
+    """Viable drops (n,) of the n values of one batch (each value's `search.samples` drops; a bool with one), from the
+    store when it was finished before."""
+    drops = grid.with_samples(search.samples) if search.samples > 1 else grid
+    stored, reused = run_stored(store, label, search.columns, drops, lambda res: {
+        "viable": np.asarray(res.metrics["viable"], bool).reshape(search.samples, grid.size).sum(axis=0)
+        if search.samples > 1 else np.asarray(res.metrics["viable"], bool),
         "n_simulated": np.int64(res.timings.get("n_simulated", grid.size)),
         **{k: np.float64(res.timings.get(k, 0.0)) for k in ("compile_s", "run_s")}}, machine=machine)
     stats["reused_batches"] += int(reused)
     stats["n_simulations"] += int(stored["n_simulated"])
-    stats["n_configurations"] += grid.size
+    stats["n_configurations"] += drops.size
     for k in ("compile_s", "run_s"):
         stats[k] += float(stored[k])
     stats["batches"].append(int(grid.size))
@@ -306,22 +325,60 @@ def search_boundary(search: Search, *, device: str | None = None, backend: str |
         return _simulate(search, _batch(search, columns, cols, values), label, store=store, machine=machine,
                          stats=stats)
 
-    state = None
-    with tqdm(total=1 + search.n_rounds, unit="round", disable=not progress,
+    passes = {"point": viable_of} if search.samples == 1 else _probability_passes(search, viable_of)
+    states = {}
+    n_bars = (1 + search.n_rounds) * len(passes)
+    with tqdm(total=n_bars, unit="round", disable=not progress,
               desc=f"boundary [{search.config.robot}, {search.along}, {machine.description}, {machine.backend}]") as bar:
-        for state in rounds(search, viable_of):
-            bar.set_postfix(brackets=int(state["column"].size), simulations=stats["n_simulations"])
-            bar.update(1)
+        for name, verdict in passes.items():
+            for state in rounds(search, verdict):
+                bar.set_postfix(brackets=int(state["column"].size), simulations=stats["n_simulations"])
+                bar.update(1)
+            states[name] = state
+    state = states["point"]
     stats["wall_s"] = time.perf_counter() - t0
     stats["n_rounds"] = len(stats["batches"]) - 1
     found = boundary_of(search, state)
     shape = search.column_shape
     scale = 1.0 if search.along == "lam" else search.config.timestep_s  # delay: steps -> s
-    return {"search": search, "backend": machine.backend, "device": stats["device"], "stats": stats, "shape": shape,
+    out = {}
+    if search.samples > 1:  # the interval's ends: from the passes whose verdicts use the Wilson interval
+        sure, possible = (boundary_of(search, states[k])["star"] * scale for k in ("sure", "possible"))
+        lo, hi = (possible, sure) if search.along == "lam" else (sure, possible)
+        out = {"star_lo": lo.reshape(shape), "star_hi": hi.reshape(shape)}
+    return out | {"search": search, "backend": machine.backend, "device": stats["device"], "stats": stats, "shape": shape,
             "star": (found["star"] * scale).reshape(shape), "n_transitions": found["n_transitions"].reshape(shape),
             "lo": (found["lo"] * scale).reshape(*shape, -1), "hi": (found["hi"] * scale).reshape(*shape, -1),
             "up": found["up"].reshape(*shape, -1), "prescan": state["prescan"].reshape(*shape, -1),
             "prescan_values": state["prescan_values"] * scale}
+
+
+def _probability_passes(search: Search, viable_of) -> dict[str, Any]:
+    """With samples: the three verdicts of a value from its k viable drops of N, each searched in its own pass:
+    'point' (k/N ≥ p), 'sure' (the Wilson interval's lower end ≥ p: lands with probability ≥ p at 95 %) and
+    'possible' (its upper end ≥ p: not surely below p). A value is simulated once, in the first pass that asks for
+    it; the later passes reuse its count (their pre-scans cost nothing)."""
+    memo: dict[tuple[int, float], int] = {}
+    n = search.samples
+
+    def counts(label, cols, values):
+        keys = list(zip(cols.tolist(), values.tolist()))
+        missing = list(dict.fromkeys(k for k in keys if k not in memo))
+        if missing:
+            c, v = (np.array(x) for x in zip(*missing))
+            memo.update(zip(missing, viable_of(label, c, v).tolist()))
+        return np.array([memo[k] for k in keys])
+
+    def verdict(name, test):
+        def of(label, cols, values):
+            tag = label if name == "point" else label.replace("round", name)  # a stored batch's label
+            return test(counts(tag, cols, values))
+        return of
+
+    lo_hi = lambda k: wilson(k, n, xp=np)
+    return {"point": verdict("point", lambda k: k / n >= search.p),
+            "sure": verdict("sure", lambda k: lo_hi(k)[0] >= search.p),
+            "possible": verdict("possible", lambda k: lo_hi(k)[1] >= search.p)}
 
 
 # ------------------------------------------------------------------------------------------------ the file
@@ -348,6 +405,13 @@ def write_boundary(path: str | os.PathLike, result: dict[str, Any], attrs: dict[
     metrics = {star: result["star"], "n_transitions": result["n_transitions"]}
     found = "verdict changes found: bracketed by the pre-scan, or seen inside a bracket by a round"
     specs = {star: (unit, desc), "n_transitions": ("1", found)}
+    if search.samples > 1:
+        metrics |= {f"{star}_lo": result["star_lo"], f"{star}_hi": result["star_hi"]}
+        specs[star] = (unit, f"{desc}, with probability >= p: P(viable), the share of the drops, at least p")
+        for end, which in (("lo", "lower"), ("hi", "upper")):
+            specs[f"{star}_{end}"] = (unit, f"the {which} end of the boundary's 95 % interval: the boundary of the "
+                                      "values that land with probability >= p at 95 % (Wilson lower end >= p) or "
+                                      "that do not surely fall below it (upper end >= p)")
     s = result["stats"]
 
     def extra(fh):
@@ -369,7 +433,7 @@ def write_boundary(path: str | os.PathLike, result: dict[str, Any], attrs: dict[
                  "config_digest": config_digest(search.config),
                  "timings": {k: s[k] for k in ("compile_s", "run_s", "wall_s")}, "batches": s["batches"],
                  "batch_simulations": s["batch_simulations"], "batch_run_s": s["batch_run_s"],
-                 "reused_batches": s["reused_batches"], **attrs}
+                 "reused_batches": s["reused_batches"], "samples": search.samples, "p": search.p, **attrs}
     return write_gridded(Path(path), FORMAT, axes, AXIS_UNITS, metrics, specs, STATUS_TABLE, search.config.to_dict(),
                          all_attrs, extra=extra)
 
@@ -390,10 +454,12 @@ def dry_run(search: Search, *, device: str | None = None, backend: str = "auto")
     machine = select(device, backend)
     values = search.prescan_values()
     pre = prescan_grid(search)
+    pre = pre.with_samples(search.samples) if search.samples > 1 else pre
     plan = estimate(cfg, machine, robot=robot, grid=pre)
     n_pre = plan.n_simulations
-    per_round = search.n_columns * plan.n_runs / max(1, pre.size) + plan.n_references
-    n_bis = int(round(search.sims_per_bracket * per_round))
+    per_round = search.n_columns * search.samples * plan.n_runs / max(1, pre.size) + plan.n_references
+    passes = 1 if search.samples == 1 else 3  # with samples: the point estimate and the interval's two ends
+    n_bis = int(round(passes * search.sims_per_bracket * per_round))
     rate = machine.throughput()
     total = n_pre + n_bis
     unit = "" if search.along == "lam" else " ms"
@@ -402,9 +468,12 @@ def dry_run(search: Search, *, device: str | None = None, backend: str = "auto")
         + (" physics steps" if search.along == "delay" else "") + f", tol {search.effective_tol:g}{unit}",
         f"columns     {' x '.join(map(str, search.column_shape))} ({', '.join(search.column_dims)}) = "
         f"{search.n_columns}",
-        f"pre-scan    {values.size} values x {search.n_columns} columns = {pre.size} configurations, {n_pre} "
+        f"pre-scan    {values.size} values x {search.n_columns} columns"
+        + (f" x {search.samples} samples" if search.samples > 1 else "") + f" = {pre.size} configurations, {n_pre} "
         f"simulations (after dedupe, with {plan.n_references} λ = 1 references)",
-        f"rounds      {search.n_rounds}, each splitting every bracket into {search.split}; ≈ {n_bis} simulations "
+        f"rounds      {search.n_rounds}" + (f" per pass, 3 passes (P(viable) >= {search.p:g}: the point estimate "
+                                            "and the Wilson interval's two ends)" if passes > 1 else "")
+        + f", each splitting every bracket into {search.split}; ≈ {n_bis} simulations at most "
         "if every column has one transition",
         f"total       ≈ {total} simulations; a grid at step {search.effective_tol:g}{unit} would need "
         f"{search.grid_equivalent} (≈ {search.grid_equivalent / max(total, 1):.0f}x more)",
@@ -432,6 +501,11 @@ def format_summary(result: dict[str, Any]) -> str:
         + f", {int(np.isnan(star).sum())} NaN; {int((result['n_transitions'] > 1).sum())} columns with more than "
         "one transition",
     ]
+    if "star_lo" in result:
+        width = (result["star_hi"] - result["star_lo"]) * scale
+        lines.append(f"interval    P(viable) >= {search.p:g} from {search.samples} drops per value: the 95 % interval "
+                     f"of {star_name(search.along)} is {np.nanmedian(width) if np.isfinite(width).any() else np.nan:g}"
+                     f"{unit} wide (median over the columns where both ends are found)")
     if "path" in result:
         lines.append(f"output      {result['path']}")
     return "\n".join(lines)
@@ -454,6 +528,8 @@ def read_boundary(path: str | os.PathLike) -> dict[str, Any]:
         along = attrs["along"]
         config = json.loads(attrs["config"])
         dims = json.loads(attrs["column_dims"])
-        return {"axes": {d: fh[d][...] for d in dims}, "star": fh[star_name(along)][...],
+        ends = {f"star_{e}": fh[f"{star_name(along)}_{e}"][...] for e in ("lo", "hi")
+                if f"{star_name(along)}_{e}" in fh}
+        return ends | {"axes": {d: fh[d][...] for d in dims}, "star": fh[star_name(along)][...],
                 "n_transitions": fh["n_transitions"][...], "lo": fh["bracket_lo"][...], "hi": fh["bracket_hi"][...],
                 "up": fh["bracket_up"][...], "along": along, "config": config, "attrs": attrs}
