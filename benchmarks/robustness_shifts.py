@@ -9,7 +9,7 @@ DIR holds:
   (128 samples each);
 - jit_0.h5 (deterministic), jit_1.h5, jit_2.h5, jit_5.h5, jit_10.h5: the paper's λ × delay × 5 rates at duty 1, with
   ±J ms uniform jitter (64 samples);
-- paper_deterministic.h5, paper_x64.h5: benchmarks/samples.py's two runs (optional).
+- paper_deterministic.h5, paper_xN.h5: benchmarks/samples.py's two runs (optional).
 It prints λ*_p per delay (duty 1) for each effect beside the deterministic λ*, the shifts, and writes
 OUT/shifts.json and the figures robustness_effects.png, robustness_jitter_levels.png and robustness_beside.png.
 """
@@ -76,21 +76,21 @@ def main(argv=None) -> int:
                       f"p at {sh['lost'][:, c, d].sum()} delays the deterministic leg lands")
         plot_lam_star_curves({k: src / f"{v}.h5" for k, v in EFFECTS.items() if (src / f"{v}.h5").is_file()},
                              out / "robustness_effects.png", args.p,
-                             title=f"λ*: deterministic, and λ*_{args.p:g} with one effect added (128 drops per cell; "
-                                   "bands: 95 % intervals)")
+                             title=f"λ*: deterministic, and λ*_{args.p:g} with one effect added\n(128 drops per "
+                                   "cell; bands: 95 % intervals)")
     jit = {k: src / f"{v}.h5" for k, v in JITTER.items() if (src / f"{v}.h5").is_file()}
     if jit:
         plot_lam_star_curves(jit, out / "robustness_jitter_levels.png", args.p,
                              title=f"λ*_{args.p:g} against delay per rate for uniform delay jitter ±J (64 drops per "
                                    "cell; bands: 95 % intervals)")
         report["jitter_levels"] = {k: lam_star_of(v, args.p)["star"].tolist() for k, v in jit.items()}
-    det, sampled = src / "paper_deterministic.h5", src / "paper_x64.h5"
-    if det.is_file() and sampled.is_file():
+    det, sampled = src / "paper_deterministic.h5", next(iter(sorted(src.glob("paper_x*.h5"))), None)
+    if det.is_file() and sampled is not None:
         s = read_results(sampled)
         cfg = s["config"]
         plot_probability_beside(read_results(det), s, out / "robustness_beside.png",
                                 title=f"the paper grid: deterministic (top) and P(viable) of {len(s['axes']['sample'])} "
-                                      f"drops per cell (bottom) with ±{cfg['delay_jitter_ms']:g} ms jitter, "
+                                      f"drops per cell (bottom)\nwith ±{cfg['delay_jitter_ms']:g} ms jitter, "
                                       f"{cfg['sensor_noise_deg']:g}° noise, {cfg['command_loss']:.0%} loss, "
                                       f"{cfg['mass_spread']:.0%} mass and {cfg['k_total_spread']:.0%} K_total spread")
         report["paper_viable_share"] = {"deterministic": float(read_results(det)["metrics"]["viable"].mean()),

@@ -45,14 +45,15 @@ def main(argv=None) -> int:
     ap.add_argument("--device", default=None)
     ap.add_argument("--json", default=None)
     ap.add_argument("--out-dir", default=None)
+    ap.add_argument("--quick", action="store_true", help="a 3 λ × 2 delay × 2 rate grid of 0.5 s (checks the script)")
     args = ap.parse_args(argv)
     machine = select(args.device, args.backend)
     out = Path(args.out_dir) if args.out_dir else None
-    det_cfg = make_config({})
-    noisy_cfg = make_config({**EFFECTS, "samples": args.samples})
+    grid = {"lam": [0, 0.5, 1], "delay_ms": [0, 30], "freq_hz": [100, 1000], "duration_s": 0.5} if args.quick else {}
+    det_cfg = make_config(grid)
+    noisy_cfg = make_config({**grid, **EFFECTS, "samples": args.samples})
     rows = {}
-    print(f"device      {machine.description}, backend {machine.backend}, "
-          f"{'float64' if jax.config.jax_enable_x64 else 'float32'}")
+    print(f"device      {machine.description}, backend {machine.backend}, {machine.simulator}")
     for name, cfg in (("deterministic", det_cfg), (f"x{args.samples}", noisy_cfg)):
         res, row = timed(cfg, machine, None if out is None else out / f"paper_{name}.h5")
         rows[name] = row
@@ -64,6 +65,7 @@ def main(argv=None) -> int:
     print(f"ratio       run time x{args.samples} / deterministic = {ratio:.2f} (the bound: {args.samples})")
     if args.json:
         Path(args.json).write_text(json.dumps({"device": machine.description, "backend": machine.backend,
+                                               "simulator": machine.simulator,
                                                "x64": bool(jax.config.jax_enable_x64), "effects": EFFECTS,
                                                "samples": args.samples, "runs": rows, "ratio": ratio}, indent=2))
     return 0
