@@ -1,5 +1,6 @@
 """λ* of a boundary file against a sweep file of the same columns: per column, does the boundary lie in the grid's
-bracketing step (between the grid's λ* and the λ below it), and what does each disagreement look like.
+bracketing step (between the grid's λ* and the λ below it), and what does each disagreement look like. A boundary
+searched with samples (λ*_p) is compared with the sweep's P(viable) ≥ p, from a sweep of the same samples.
 
     python benchmarks/boundary_vs_grid.py BOUNDARY.h5 SWEEP.h5 [--json OUT.json]
 """
@@ -12,7 +13,7 @@ import json
 import numpy as np
 
 from mjxsweep.studies.boundary import read_boundary
-from mjxsweep.analysis.claims import lowest_from_which_all
+from mjxsweep.core.samples import lowest_from_which_all
 from mjxsweep.storage.results import read_results
 
 
@@ -24,7 +25,13 @@ def grid_star(lam: np.ndarray, viable: np.ndarray) -> np.ndarray:
 def compare(boundary_path: str, sweep_path: str) -> dict:
     b, s = read_boundary(boundary_path), read_results(sweep_path)
     lam = s["axes"]["lam"]
-    viable = s["metrics"]["viable"].astype(bool)
+    samples = int(b["attrs"].get("samples", 1))
+    if samples > 1:  # λ*_p: the grid's cells that land with probability >= p (the same drops: the same keys)
+        if "p_viable" not in s["metrics"] or len(s["axes"]["sample"]) != samples:
+            raise SystemExit(f"the boundary has {samples} samples per value; give a sweep with the same samples")
+        viable = s["metrics"]["p_viable"] >= float(b["attrs"]["p"])
+    else:
+        viable = s["metrics"]["viable"].astype(bool)
     g = grid_star(lam, viable)
     star = b["star"]
     if star.shape != g.shape:

@@ -80,8 +80,9 @@ def main(argv=None) -> int:
                                    "cell; bands: 95 % intervals)")
     jit = {k: src / f"{v}.h5" for k, v in JITTER.items() if (src / f"{v}.h5").is_file()}
     if jit:
+        n = lam_star_of(next(iter(v for k, v in jit.items() if k != "deterministic")), args.p)["samples"]
         plot_lam_star_curves(jit, out / "robustness_jitter_levels.png", args.p,
-                             title=f"λ*_{args.p:g} against delay per rate for uniform delay jitter ±J (64 drops per "
+                             title=f"λ*_{args.p:g} against delay per rate for uniform delay jitter ±J ({n} drops per "
                                    "cell; bands: 95 % intervals)")
         report["jitter_levels"] = {k: lam_star_of(v, args.p)["star"].tolist() for k, v in jit.items()}
     det, sampled = src / "paper_deterministic.h5", next(iter(sorted(src.glob("paper_x*.h5"))), None)

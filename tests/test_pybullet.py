@@ -128,3 +128,17 @@ def test_without_pybullet_the_backend_is_one_line_naming_the_extra(tmp_path):
         class Gpu:
             platform = "gpu"
         resolve_backend("pybullet", Gpu())
+
+
+def test_the_model_spreads_reach_pybullet_with_the_draws_of_mujoco_c():
+    """Each drop's mass, K_total, q_d and damping spread changes PyBullet's landing; sample by sample the passive
+    leg stands where MuJoCo C's does with the same draws (within the rigid-against-soft contact's few mm)."""
+    base = dict(lam=[1.0], delay_ms=[0], freq_hz=[1000], duty=[1.0], duration_s=1.2)
+    spreads = dict(mass_spread=0.3, k_total_spread=0.3, knee_rest_spread=0.3, damping_spread=0.3, samples=3, seed=5)
+    ref = heights(make_config(base), "pybullet")[1][0]
+    res, h = heights(make_config({**base, **spreads}), "pybullet")
+    native, _ = heights(make_config({**base, **spreads}), "native")
+    assert all(np.abs(row - ref).max() > 1e-3 for row in h)
+    final_b, final_n = np.asarray(res["final_height_m"]).ravel(), np.asarray(native["final_height_m"]).ravel()
+    assert np.abs(final_b - final_n).max() < 5e-3
+    assert np.ptp(final_n) > 2e-3  # the samples differ by more than the engines do

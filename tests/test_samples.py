@@ -189,3 +189,31 @@ def test_the_boundary_search_with_samples_finds_the_grids_lam_star_p(tmp_path):
     np.testing.assert_array_equal(found["star_lo"].ravel(), lam_star_p(hi, np.array(lam), 0.75, axis=0).ravel())
     np.testing.assert_array_equal(found["star_hi"].ravel(), lam_star_p(lo, np.array(lam), 0.75, axis=0).ravel())
     assert found["stats"]["n_simulations"] < res.timings["n_simulated"]
+
+
+def test_shards_merge_into_the_whole_grids_probabilities_and_plot_draws_them(tmp_path):
+    from mjxsweep.plots.maps import plot_file
+    from mjxsweep.storage.results import merge_shards, read_results
+
+    cfg = make_config({**BASE, **NOISY, "samples": 3})
+    whole = run_to_file(cfg, tmp_path / "whole.h5", backend="native", progress=False)
+    parts = [run_to_file(cfg, tmp_path / f"s{i}.h5", backend="native", shard=(i, 2), progress=False).path
+             for i in range(2)]
+    merged = read_results(merge_shards(parts, tmp_path / "merged.h5"))
+    want = read_results(whole.path)
+    for k in ("p_viable", "p_viable_lo", "p_viable_hi", "n_viable", "settling_q50_s", "viable"):
+        np.testing.assert_array_equal(merged["metrics"][k], want["metrics"][k])
+    figures = plot_file(tmp_path / "merged.h5")
+    assert any(p.name == "merged_p_viable.png" and p.stat().st_size > 0 for p in figures)
+
+
+def test_the_boundary_file_holds_the_interval(tmp_path):
+    from mjxsweep.studies.boundary import make_search, read_boundary, run_boundary
+
+    cfg = make_config({**BASE, **NOISY, "samples": 12, "lam": [0.0, 1.0], "delay_ms": [30]})
+    search = make_search(cfg, tol=0.25, prescan=3, p=0.75)
+    found = run_boundary(search, tmp_path / "b.h5", backend="native", progress=False)
+    back = read_boundary(found["path"])
+    for k in ("star", "star_lo", "star_hi"):
+        np.testing.assert_array_equal(back[k], found[k])
+    assert back["attrs"]["samples"] == 12 and back["attrs"]["p"] == 0.75

@@ -21,11 +21,3 @@ def leg_claims(viable: np.ndarray, lam: np.ndarray, delay_ms: np.ndarray, freq_h
     c1 = bool(zero.any() and late.any() and not viable[np.ix_(zero, late)][:, :, top, :].any())
     c2 = bool(hi.any() and early.any() and viable[np.ix_(hi, early)].all())
     return {"active_fails_from_30ms": c1, "hybrid_lands_to_60ms": c2}
-
-
-def lowest_from_which_all(values: np.ndarray, ok: np.ndarray, axis: int = 0) -> np.ndarray:
-    """The smallest of `values` (ascending, along `axis` of `ok`) such that `ok` holds there and at every larger
-    value, e.g. the smallest λ from which every λ lands; NaN where `ok` fails at the largest value."""
-    ok = np.asarray(ok, bool)
-    above = np.flip(np.logical_and.accumulate(np.flip(ok, axis), axis), axis)
-    return np.where(above.any(axis), np.asarray(values)[np.argmax(above, axis)], np.nan)

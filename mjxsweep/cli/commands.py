@@ -193,6 +193,10 @@ def _summary(result, shard: tuple[int, int] | None) -> str:
     if shard:
         lines.append(status)
         return "\n".join(lines)
+    if result.dims[:1] == ("sample",):
+        p = result.probabilities()["p_viable"]
+        lines.append(f"samples     {result.shape[0]} drops per cell: P(viable) >= 0.95 in {int((p >= 0.95).sum())} of "
+                     f"{p.size} cells, mean P(viable) {p.mean():.1%} (the file holds p_viable and its interval)")
     lines.append("viable share (rows: duty, columns: frequency in Hz)")
     share = viable_share(cfg, result.metrics["viable"])
     lines.append("  duty " + "".join(f"{f:>9g}" for f in cfg.freq_hz))

@@ -65,15 +65,17 @@ def reduce_metrics(metrics: dict[str, np.ndarray], shape: tuple[int, ...]) -> di
     return {k: np.asarray(v) for k, v in reduce_samples(viable, settling).items()}
 
 
+def lowest_from_which_all(values: np.ndarray, ok: np.ndarray, axis: int = 0) -> np.ndarray:
+    """The smallest of `values` (ascending, along `axis` of `ok`) such that `ok` holds there and at every larger
+    value, e.g. the smallest λ from which every λ lands; NaN where `ok` fails at the largest value."""
+    ok = np.asarray(ok, bool)
+    above = np.flip(np.logical_and.accumulate(np.flip(ok, axis), axis), axis)
+    return np.where(above.any(axis), np.asarray(values)[np.argmax(above, axis)], np.nan)
+
+
 def lam_star_p(p: np.ndarray, lam: np.ndarray, prob: float, axis: int = 0) -> np.ndarray:
     """λ*_p along `axis` of p (P(viable), or an end of its interval, over the λ values `lam` in ascending order):
     the smallest λ from which every larger λ lands with probability ≥ prob; nan where the largest λ does not."""
-    p = np.moveaxis(np.asarray(p, float), axis, -1)
-    lam = np.asarray(lam, float)
-    if np.any(np.diff(lam) <= 0):
+    if np.any(np.diff(np.asarray(lam, float)) <= 0):
         raise ValueError("lam: the values must be ascending")
-    ok = p >= prob
-    # the first index from which every later one is ok: one past the last failing index
-    failing = np.where(~ok, np.arange(lam.size), -1).max(axis=-1)
-    first = failing + 1
-    return np.where(first < lam.size, lam[np.minimum(first, lam.size - 1)], np.nan)
+    return lowest_from_which_all(np.asarray(lam, float), np.asarray(p, float) >= prob, axis)

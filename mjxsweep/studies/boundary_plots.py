@@ -12,7 +12,7 @@ import matplotlib
 import numpy as np
 from matplotlib.figure import Figure
 
-from ..analysis.claims import lowest_from_which_all
+from ..core.samples import lowest_from_which_all
 from ..analysis.link import analytic_stable
 from ..core.config import ConfigError
 from ..plots.maps import draw_map, spread

@@ -18,7 +18,7 @@ from matplotlib.figure import Figure
 
 from ..core.config import ConfigError
 from ..core.samples import lam_star_p
-from ..storage.results import read_results, write_figure
+from ..storage import read_results, write_figure
 
 CORE = ("lam", "delay_s", "freq_hz", "duty")
 

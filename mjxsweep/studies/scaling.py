@@ -27,7 +27,7 @@ from matplotlib.figure import Figure
 from matplotlib.ticker import FormatStrFormatter, NullFormatter
 from tqdm import tqdm
 
-from ..analysis.claims import lowest_from_which_all
+from ..core.samples import lowest_from_which_all
 from ..analysis.link import analytic_viable, leg_pendulum
 from ..core.config import ConfigError, SweepConfig, parse_spec
 from ..core.grid import AXIS_UNITS, axis_values

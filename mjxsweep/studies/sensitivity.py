@@ -21,7 +21,8 @@ from typing import Any
 import numpy as np
 
 from .calibration import calibrate_rest_angle
-from ..analysis.claims import leg_claims, lowest_from_which_all
+from ..analysis.claims import leg_claims
+from ..core.samples import lowest_from_which_all
 from ..core.config import ConfigError, SweepConfig
 from ..analysis.link import touchdown
 from ..robots import robot_config
