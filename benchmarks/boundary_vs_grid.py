@@ -13,7 +13,7 @@ import json
 import numpy as np
 
 from mjxsweep.studies.boundary import read_boundary
-from mjxsweep.core.samples import lowest_from_which_all
+from mjxsweep.core.samples import lowest_from_which_all, reaches
 from mjxsweep.storage.results import read_results
 
 
@@ -29,7 +29,7 @@ def compare(boundary_path: str, sweep_path: str) -> dict:
     if samples > 1:  # λ*_p: the grid's cells that land with probability >= p (the same drops: the same keys)
         if "p_viable" not in s["metrics"] or len(s["axes"]["sample"]) != samples:
             raise SystemExit(f"the boundary has {samples} samples per value; give a sweep with the same samples")
-        viable = s["metrics"]["p_viable"] >= float(b["attrs"]["p"])
+        viable = reaches(s["metrics"]["p_viable"], float(b["attrs"]["p"]))
     else:
         viable = s["metrics"]["viable"].astype(bool)
     g = grid_star(lam, viable)

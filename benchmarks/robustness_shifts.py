@@ -8,7 +8,7 @@ DIR holds:
   duty 0.25, 0.5, 1; deterministic, and with ±5 ms uniform jitter, 0.5° sensor noise or 5 % command loss
   (128 samples each);
 - jit_0.h5 (deterministic), jit_1.h5, jit_2.h5, jit_5.h5, jit_10.h5: the paper's λ × delay × 5 rates at duty 1, with
-  ±J ms uniform jitter (64 samples);
+  ±J ms uniform jitter (96 samples, `gpu_robustness.sh OUT WORK boundary`);
 - paper_deterministic.h5, paper_xN.h5: benchmarks/samples.py's two runs (optional).
 It prints λ*_p per delay (duty 1) for each effect beside the deterministic λ*, the shifts, and writes
 OUT/shifts.json and the figures robustness_effects.png, robustness_jitter_levels.png and robustness_beside.png.
@@ -22,6 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
+from mjxsweep.core.samples import reaches
 from mjxsweep.plots.maps import plot_probability_beside
 from mjxsweep.storage.results import read_results
 from mjxsweep.studies.robustness import lam_star_of, plot_lam_star_curves, shifts
@@ -90,13 +91,13 @@ def main(argv=None) -> int:
         s = read_results(sampled)
         cfg = s["config"]
         plot_probability_beside(read_results(det), s, out / "robustness_beside.png",
-                                title=f"the paper grid: deterministic (top) and P(viable) of {len(s['axes']['sample'])} "
-                                      f"drops per cell (bottom)\nwith ±{cfg['delay_jitter_ms']:g} ms jitter, "
+                                title="the paper grid: deterministic (top) and P(viable) of "
+                                      f"{len(s['axes']['sample'])} drops per cell (bottom)\nwith ±{cfg['delay_jitter_ms']:g} ms jitter, "
                                       f"{cfg['sensor_noise_deg']:g}° noise, {cfg['command_loss']:.0%} loss, "
                                       f"{cfg['mass_spread']:.0%} mass and {cfg['k_total_spread']:.0%} K_total spread")
         report["paper_viable_share"] = {"deterministic": float(read_results(det)["metrics"]["viable"].mean()),
                                         "p_viable_mean": float(s["metrics"]["p_viable"].mean()),
-                                        "p_viable_ge_0.95": float((s["metrics"]["p_viable"] >= 0.95).mean())}
+                                        "p_viable_ge_0.95": float(reaches(s["metrics"]["p_viable"], 0.95).mean())}
     (out / "shifts.json").write_text(json.dumps(report, indent=1))
     print(f"\nwrote {out / 'shifts.json'} and the figures in {out}")
     return 0

@@ -94,8 +94,10 @@ def test_samples_are_the_outermost_dimension_and_bad_values_are_one_line():
                              ({"k_total_spread": -0.1}, "k_total_spread: -0.1 is out of range")):
         with pytest.raises(ConfigError, match=match):
             make_config({**BASE, **NOISY, **overrides})
-    with pytest.raises(ConfigError, match="samples: 4 samples of a deterministic sweep are 4 identical drops"):
+    with pytest.raises(ConfigError, match="samples: 4 samples of a sweep without draws are 4 identical drops"):
         make_config({**BASE, "samples": 4})
+    with pytest.raises(ConfigError, match="quantisation alone draws nothing"):
+        make_config({**BASE, "encoder_resolution_deg": 0.1, "samples": 4})
     plain = make_config(BASE)
     assert make_config({**BASE, "samples": 1, "mass_spread": 0.0}).to_dict() == plain.to_dict()  # off: today's keys
 
@@ -137,13 +139,13 @@ def test_a_drops_draws_are_its_own_in_any_grid_chunk_shard_and_backend(tmp_path)
     np.testing.assert_allclose(mjx["final_height_m"], grid["final_height_m"], atol=5e-4)
     other, _ = metrics(make_config({**BASE, **NOISY, **SPREAD, "samples": 4, "seed": 4}))
     assert not np.array_equal(other["final_height_m"], grid["final_height_m"])
-    ref, _ = metrics(make_config({**BASE, **NOISY}))  # the references are the nominal model: the same band
+    # the references are the nominal model: the same band as the deterministic sweep's
     assert res.reference["final_height_m"] == run(make_config(BASE), backend="native", progress=False
                                                   ).reference["final_height_m"]
 
 
 @pytest.mark.parametrize("key", list(SPREAD))
-def test_each_spread_changes_the_landing_and_only_its_own_part(key):
+def test_each_spread_changes_the_landing(key):
     cfg = make_config({**BASE, key: 0.2, "samples": 2, "lam": [0.6], "delay_ms": [10]})
     drops, _ = metrics(cfg)
     nominal, _ = metrics(make_config({**BASE, "lam": [0.6], "delay_ms": [10]}))
@@ -217,3 +219,28 @@ def test_the_boundary_file_holds_the_interval(tmp_path):
     for k in ("star", "star_lo", "star_hi"):
         np.testing.assert_array_equal(back[k], found[k])
     assert back["attrs"]["samples"] == 12 and back["attrs"]["p"] == 0.75
+
+
+def test_dedupe_never_changes_a_drop_with_spreads_not_even_at_lam_1():
+    """The λ = 1 cells of a sample share one drop (motor off: no timing in the cell's hash), so the dedupe, which
+    merges them, gives what every cell simulated alone gives."""
+    cfg = make_config({**BASE, **SPREAD, "lam": [0.6, 1.0], "samples": 3})
+    merged, res = metrics(cfg)
+    alone, res_alone = metrics(cfg, dedupe=False)
+    for k in KEYS:
+        np.testing.assert_array_equal(merged[k], alone[k])
+    assert res.timings["n_simulated"] < res_alone.timings["n_simulated"]
+    np.testing.assert_array_equal(merged["final_height_m"][:, 1, 0], merged["final_height_m"][:, 1, 1])
+
+
+def test_spreads_that_could_draw_an_unstable_knee_and_points_without_samples_are_refused():
+    from mjxsweep.core.grid import points
+    from mjxsweep.engine import validate
+
+    with pytest.raises(ConfigError, match="k_total_spread: 0.3 is out of range here; the stiffest drawn knee"):
+        validate(make_config({**BASE, "k_total": [600.0], "k_total_spread": 0.3, "samples": 2}))
+    validate(make_config({**BASE, "k_total": [600.0], "k_total_spread": 0.1, "samples": 2}))
+    cfg = make_config({**BASE, **NOISY, "samples": 2})
+    pts = points(cfg, lam=[0.5], delay_ms=[10], freq_hz=[100], duty=[1.0], drop_height_m=0.425, k_total=1.67)
+    with pytest.raises(ConfigError, match="samples: a list of points runs one drop per point, not 2"):
+        run(cfg, grid=pts, backend="native", progress=False)

@@ -32,7 +32,9 @@ from ..storage.chunkstore import partial_dir
 from ..studies.cases import agreement_line, format_case_table, load_cases, precision_note, run_cases
 from ..studies.identify import best_combinations, check_map_axes, load_spec, run_identification, summary
 from ..studies.compare import format_table as format_compare, json_report as compare_json, run_compare, source_mode
-from ..core.config import JITTER_DISTS, MODEL_AXES, SPREADS, STOCHASTIC_KEYS, PRESETS, ConfigError, MjxsweepError, load_toml, parse_spec
+from ..core.config import JITTER_DISTS, MODEL_AXES, PRESETS, SPREADS, STOCHASTIC_KEYS, ConfigError, MjxsweepError, \
+    load_toml, parse_spec
+from ..core.samples import reaches
 from ..core.grid import flat_grid
 from ..core.metrics import STATUS_TABLE
 from ..plots.maps import analytic_overlay, plot_file
@@ -195,7 +197,7 @@ def _summary(result, shard: tuple[int, int] | None) -> str:
         return "\n".join(lines)
     if result.dims[:1] == ("sample",):
         p = result.probabilities()["p_viable"]
-        lines.append(f"samples     {result.shape[0]} drops per cell: P(viable) >= 0.95 in {int((p >= 0.95).sum())} of "
+        lines.append(f"samples     {result.shape[0]} drops per cell: P(viable) >= 0.95 in {int(reaches(p, 0.95).sum())} of "
                      f"{p.size} cells, mean P(viable) {p.mean():.1%} (the file holds p_viable and its interval)")
     lines.append("viable share (rows: duty, columns: frequency in Hz)")
     share = viable_share(cfg, result.metrics["viable"])

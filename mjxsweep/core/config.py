@@ -191,6 +191,17 @@ class SweepConfig:
         return any(getattr(self, k) > 0 for k in (*LOOP_EFFECTS, *SPREADS))
 
     @property
+    def noisy_loop(self) -> bool:
+        """Whether the loop runs the stochastic controller (core/loop_noise.py): any of LOOP_EFFECTS is on."""
+        return any(getattr(self, k) > 0 for k in LOOP_EFFECTS)
+
+    @property
+    def random(self) -> bool:
+        """Whether two drops of one cell can differ: a random loop effect (RANDOM_EFFECTS; quantisation alone is
+        deterministic) or a model spread."""
+        return any(getattr(self, k) > 0 for k in (*RANDOM_EFFECTS, *SPREADS))
+
+    @property
     def spreads(self) -> bool:
         """Whether a model spread is on (each drop draws its own mass, K_total, q_d or damping)."""
         return any(getattr(self, k) > 0 for k in SPREADS)
@@ -213,6 +224,7 @@ class SweepConfig:
 AXES = ("lam", "delay_ms", "freq_hz", "duty")
 LOOP_EFFECTS = ("delay_jitter_ms", "sensor_noise_deg", "encoder_resolution_deg", "command_loss")
 LOOP_KEYS = (*LOOP_EFFECTS, "jitter_dist", "seed")
+RANDOM_EFFECTS = ("delay_jitter_ms", "sensor_noise_deg", "command_loss")  # the loop effects that are drawn
 SPREADS = ("mass_spread", "k_total_spread", "knee_rest_spread", "damping_spread")
 STOCHASTIC_KEYS = (*LOOP_KEYS, *SPREADS, "samples")
 MAX_SAMPLES = 100_000
@@ -322,10 +334,10 @@ def validate(config: SweepConfig) -> SweepConfig:
             raise _range_error(name, v, allowed)
     if config.jitter_dist not in JITTER_DISTS:
         raise ConfigError(f"jitter_dist: {config.jitter_dist!r} is not one of {', '.join(JITTER_DISTS)}")
-    if config.samples > 1 and not config.stochastic:
-        raise ConfigError(f"samples: {config.samples} samples of a deterministic sweep are {config.samples} identical "
-                          f"drops; turn on a loop effect ({', '.join(LOOP_EFFECTS)}) or a model spread "
-                          f"({', '.join(SPREADS)}), or use samples = 1")
+    if config.samples > 1 and not config.random:
+        raise ConfigError(f"samples: {config.samples} samples of a sweep without draws are {config.samples} identical "
+                          f"drops (quantisation alone draws nothing); turn on a random loop effect "
+                          f"({', '.join(RANDOM_EFFECTS)}) or a model spread ({', '.join(SPREADS)}), or use samples = 1")
     if not 0 < config.final_window_s < config.duration_s:
         raise _range_error("final_window_s", config.final_window_s, f"0 < final_window_s < duration_s ({config.duration_s} s)")
     if config.settle_band <= 0:

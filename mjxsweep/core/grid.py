@@ -111,10 +111,12 @@ class FlatGrid:
     def cell_hash(self) -> np.ndarray:
         """(n,) uint32 of each row's values (λ, the three step counts, drop height, K_total, every model option): the
         same cell hashes the same in any grid, chunk, shard or backend; the draws are keyed by it and the sample
-        index (not part of the hash)."""
+        index (not part of the hash). At λ = 1 the motor is off, so the controller's timing is left out (as
+        run_starts leaves it out): every λ = 1 cell of one model draws the same spreads."""
+        motor_off = self.lam == 1.0
         cols = [self.lam.astype(np.float32).view(np.uint32).astype(np.uint64),
-                *(getattr(self, k).astype(np.int64).astype(np.uint64) for k in ("delay_steps", "period_steps",
-                                                                                "on_steps")),
+                *(np.where(motor_off, 0, getattr(self, k)).astype(np.int64).astype(np.uint64)
+                  for k in ("delay_steps", "period_steps", "on_steps")),
                 self.drop_height_m.astype(np.float64).view(np.uint64), self.k_total.astype(np.float32).view(
                     np.uint32).astype(np.uint64),
                 *(np.nan_to_num(self.option(k), nan=-1.0).astype(np.float32).view(np.uint32).astype(np.uint64)
@@ -214,8 +216,8 @@ def run_starts(grid: FlatGrid, lo: int = 0, hi: int | None = None) -> np.ndarray
     Two neighbouring configurations (C order) are the same simulation when their λ and whole-step delay, period and
     motor window agree: e.g. every duty at 1 kHz (the window is one step), or duties that round to the same window.
     At λ = 1 the motor is off (K_active = 0), so delay, rate and duty do not matter at all. The drop height,
-    K_total, the model options and the sample index must agree too (two samples are two drops). The sweep simulates the first configuration of each run and copies its metrics to the
-    rest of the run.
+    K_total, the model options and the sample index must agree too (two samples are two drops). The sweep
+    simulates the first configuration of each run and copies its metrics to the rest of the run.
     """
     hi = grid.size if hi is None else hi
     motor_off = grid.lam[lo:hi] == 1.0

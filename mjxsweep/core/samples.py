@@ -23,9 +23,9 @@ SPECS = {  # name -> (units, description) of the reduced datasets
     "p_viable_hi": ("1", "upper end of P(viable)'s Wilson 95 % interval"),
     "n_viable": ("1", "viable drops of the cell"),
     "settling_mean_s": ("s", "mean settling time of the cell's drops that settled (nan: none did)"),
-    **{f"settling_q{round(q * 100):02d}_s": ("s", f"the {q:.0%} quantile of the settling time over all of the cell's "
-                                                  "drops (inf: more drops than that never settled; diverged drops "
-                                                  "count as never settled)") for q in QUANTILES},
+    **{f"settling_q{round(q * 100):02d}_s": ("s", f"the {q:.0%} quantile of the settling time over all of the cell's drops"
+                                                  + " (inf: more drops than that never settled; diverged drops count "
+                                                  "as never settled)") for q in QUANTILES},
 }
 
 
@@ -73,9 +73,19 @@ def lowest_from_which_all(values: np.ndarray, ok: np.ndarray, axis: int = 0) -> 
     return np.where(above.any(axis), np.asarray(values)[np.argmax(above, axis)], np.nan)
 
 
+REACH_TOL = 1e-6  # below the spacing 1/N of shares k/N (N <= 10^5), above float32's rounding of them
+
+
+def reaches(p: np.ndarray, prob: float) -> np.ndarray:
+    """p ≥ prob for probabilities as files store them (float32): a share k/N equal to prob counts as reaching it,
+    as the boundary search's float64 k/N ≥ prob does."""
+    return np.asarray(p, np.float64) >= prob - REACH_TOL
+
+
 def lam_star_p(p: np.ndarray, lam: np.ndarray, prob: float, axis: int = 0) -> np.ndarray:
     """λ*_p along `axis` of p (P(viable), or an end of its interval, over the λ values `lam` in ascending order):
-    the smallest λ from which every larger λ lands with probability ≥ prob; nan where the largest λ does not."""
+    the smallest λ from which every larger λ lands with probability ≥ prob (`reaches`); nan where the largest λ
+    does not."""
     if np.any(np.diff(np.asarray(lam, float)) <= 0):
         raise ValueError("lam: the values must be ascending")
-    return lowest_from_which_all(np.asarray(lam, float), np.asarray(p, float) >= prob, axis)
+    return lowest_from_which_all(np.asarray(lam, float), reaches(p, prob), axis)

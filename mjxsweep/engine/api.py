@@ -207,6 +207,9 @@ def run(config: SweepConfig, *, robot: Robot | str | None = None, grid: FlatGrid
     unless given. dedupe: simulate each run of identical neighbouring configurations once.
     """
     robot = get_robot(robot if robot is not None else config.robot)
+    if grid is not None and config.samples > 1 and grid.sample is None:
+        raise ConfigError(f"samples: a list of points runs one drop per point, not {config.samples}; repeat the points "
+                          "over their samples (FlatGrid.with_samples) and run them with samples = 1")
     machine = _machine(machine, device, backend, n_devices)
     plan = make_plan(config, robot, list(machine.devices), grid, dedupe=dedupe)
     n = plan.grid.size

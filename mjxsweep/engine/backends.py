@@ -80,6 +80,15 @@ def check_release(config: SweepConfig, robot: Robot, mj_model: mujoco.MjModel | 
         raise ConfigError(f"k_total: {max(config.k_total)!r} is out of range; allowed: 0 < k_total <= {stiffest:.0f} "
                           f"Nm/rad for the {robot.name} at timestep_s = {config.timestep_s:g} s (a stiffer explicit knee "
                           "spring is numerically unstable in free flight; the limit grows as 1/timestep_s²)")
+    # the model spreads: the stiffest drawn knee on the lightest drawn model (the limit scales with the inertia)
+    drawn_k = max(config.k_total) * (1 + 3 * config.k_total_spread) * max(max(config.active_gain), 1.0)
+    drawn_limit = stiffest * (1 - 3 * config.mass_spread)
+    if config.spreads and drawn_k > drawn_limit:
+        raise ConfigError(f"k_total_spread: {config.k_total_spread!r} is out of range here; the stiffest drawn knee, "
+                          f"k_total * max(1, active_gain) * (1 + 3 k_total_spread) = {drawn_k:.0f} Nm/rad, must stay "
+                          f"below {drawn_limit:.0f} Nm/rad, the lightest drawn model's limit (x (1 - 3 mass_spread)) "
+                          f"for the {robot.name} at timestep_s = {config.timestep_s:g} s; use smaller spreads or a "
+                          "smaller k_total")
     if max(config.k_total) * max(config.active_gain) > stiffest:
         raise ConfigError(f"active_gain: {max(config.active_gain)!r} is out of range; allowed: active_gain * k_total <= "
                           f"{stiffest:.0f} Nm/rad for the {robot.name} at timestep_s = {config.timestep_s:g} s (the "
@@ -93,8 +102,8 @@ def check_release(config: SweepConfig, robot: Robot, mj_model: mujoco.MjModel | 
 
 def loop_bounds(config: SweepConfig) -> tuple[int, int]:
     """The stochastic loop's jitter bound J in steps (uniform: its half-width; normal: 3σ, rounded up) and how many
-    samples can arrive at one step (2·J // P_min + 2); (0, 0) when the loop is deterministic."""
-    if not config.stochastic:
+    samples can arrive at one step (2·J // P_min + 2); (0, 0) when the loop is deterministic (config.noisy_loop)."""
+    if not config.noisy_loop:  # the model spreads alone keep the deterministic controller
         return 0, 0
     steps = config.delay_jitter_ms * 1e-3 / config.timestep_s
     jitter = int(math.ceil(3.0 * steps - 1e-9)) if config.jitter_dist == "normal" else int(round(steps))

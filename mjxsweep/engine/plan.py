@@ -154,7 +154,8 @@ ACTIVE_LAW = ("active_gain", "active_kd_nms")  # options that act only through t
 
 def reference_pass(config: SweepConfig, grid: FlatGrid) -> tuple[FlatGrid | None, np.ndarray | None]:
     """The λ = 1 runs the verdict needs: one per distinct model (drop height, K_total, the model options but the
-    active law's, which a λ = 1 run does not use) of the grid, each the nominal model (sample −1: no model spread), and each configuration's index among them (None when
+    active law's, which a λ = 1 run does not use) of the grid, each the nominal model (sample −1: no model
+    spread), and each configuration's index among them (None when
     all share reference 0). None, None for an absolute band."""
     if config.settle_band_m > 0:
         return None, None

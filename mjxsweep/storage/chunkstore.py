@@ -265,8 +265,9 @@ def batch_key(config: SweepConfig, grid: FlatGrid, backend: str) -> str:
     d["model"] = model_digest(config, get_robot(config.robot))
     h = hashlib.sha256(json.dumps({"config": d, "backend": backend, "versions": versions()}, sort_keys=True).encode())
     for f in dataclasses.fields(grid):
-        if f.name != "options":
-            h.update(f.name.encode() + np.ascontiguousarray(getattr(grid, f.name)).tobytes())
+        value = getattr(grid, f.name)
+        if f.name != "options" and value is not None:  # no sample column: the key of the grids before it existed
+            h.update(f.name.encode() + np.ascontiguousarray(value).tobytes())
     for k in sorted(grid.options):
         h.update(k.encode() + np.ascontiguousarray(grid.options[k]).tobytes())
     return h.hexdigest()[:16]

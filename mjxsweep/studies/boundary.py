@@ -43,7 +43,7 @@ from tqdm import tqdm
 from ..core.config import ConfigError, SweepConfig
 from ..core.grid import AXIS_UNITS, FlatGrid, axis_values, delay_steps, flat_grid
 from ..core.metrics import STATUS_TABLE
-from ..core.samples import Z_95, wilson
+from ..core.samples import Z_95, reaches, wilson
 from ..engine import Machine, estimate, run_stored, select, validate
 from ..robots import get_robot
 from ..storage import (BatchStore, H5_ERRORS, StorageError, batch_job_to_file, check_sealed, config_digest,
@@ -195,9 +195,10 @@ def make_search(config: SweepConfig, *, along: str = "lam", tol: float | None = 
     validate(search.columns)
     n = search.samples
     if n > 1 and n / (n + Z_95**2) < search.p:  # the Wilson lower end of n viable drops of n
+        end = f"{star_name(along)}_{'hi' if along == 'lam' else 'lo'}"
         warnings.warn(f"samples: {n} drops per value cannot show P(viable) >= {search.p:g} at 95 % (all {n} viable "
-                      f"give a Wilson lower end of {n / (n + Z_95**2):.3f}), so the interval's upper end stays NaN; "
-                      f"{math.ceil(search.p * Z_95**2 / (1 - search.p))} drops can", stacklevel=2)
+                      f"give a Wilson lower end of {n / (n + Z_95**2):.3f}), so the interval's sure end ({end}) stays "
+                      f"NaN; {math.ceil(search.p * Z_95**2 / (1 - search.p))} drops can", stacklevel=2)
     return search
 
 
@@ -376,9 +377,9 @@ def _probability_passes(search: Search, viable_of) -> dict[str, Any]:
         return of
 
     lo_hi = lambda k: wilson(k, n, xp=np)
-    return {"point": verdict("point", lambda k: k / n >= search.p),
-            "sure": verdict("sure", lambda k: lo_hi(k)[0] >= search.p),
-            "possible": verdict("possible", lambda k: lo_hi(k)[1] >= search.p)}
+    return {"point": verdict("point", lambda k: reaches(k / n, search.p)),
+            "sure": verdict("sure", lambda k: reaches(lo_hi(k)[0], search.p)),
+            "possible": verdict("possible", lambda k: reaches(lo_hi(k)[1], search.p))}
 
 
 # ------------------------------------------------------------------------------------------------ the file
@@ -492,7 +493,7 @@ def format_summary(result: dict[str, Any]) -> str:
         f"columns     {' x '.join(map(str, search.column_shape))} ({', '.join(search.column_dims)}) = {search.n_columns}",
         f"device      {result['device']}, backend {result['backend']}",
         f"work        {s['n_simulations']} simulations ({s['n_configurations']} configurations) in 1 pre-scan + "
-        f"{s['n_rounds']} rounds; a grid at step {search.effective_tol:g}{unit} needs {search.grid_equivalent} "
+        f"{s['n_rounds']} rounds" + (" (over its three passes)" if search.samples > 1 else "") + "; a grid at step {search.effective_tol:g}{unit} needs {search.grid_equivalent} "
         f"({search.grid_equivalent / max(s['n_simulations'], 1):.0f}x more)"
         + (f"; {s['reused_batches']} batches reused" if s["reused_batches"] else ""),
         f"time        compile {s['compile_s']:.2f} s, run {s['run_s']:.2f} s, wall {s['wall_s']:.2f} s",

@@ -141,6 +141,8 @@ def plot_boundary_file(path: str | Path, out_dir: str | Path | None = None, over
     make_dir(out_dir, "out_dir")
     analytic = analytic_star(data) if overlay else None
     sweep = read_results(over) if over else None
+    if sweep is not None and "sample" in sweep["axes"]:
+        raise ConfigError(f"over: {over} holds samples; give a deterministic sweep of the same columns")
     if sweep is not None and len(sweep["axes"]) != 4:
         raise ConfigError(f"over: {over} has swept model axes ({', '.join(sweep['axes'])}); give a sweep over λ, "
                           "delay, rate and duty only")
