@@ -138,7 +138,7 @@ def test_the_model_spreads_reach_pybullet_with_the_draws_of_mujoco_c():
     ref = heights(make_config(base), "pybullet")[1][0]
     res, h = heights(make_config({**base, **spreads}), "pybullet")
     native, _ = heights(make_config({**base, **spreads}), "native")
-    assert all(np.abs(row - ref).max() > 1e-3 for row in h)
+    assert all(np.abs(row - ref).max() > 1e-3 for row in h[res.n_references:])  # the nominal references first
     final_b, final_n = np.asarray(res["final_height_m"]).ravel(), np.asarray(native["final_height_m"]).ravel()
     assert np.abs(final_b - final_n).max() < 5e-3
     assert np.ptp(final_n) > 2e-3  # the samples differ by more than the engines do

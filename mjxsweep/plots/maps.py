@@ -77,11 +77,10 @@ def spread(n: int, most: int) -> np.ndarray:
     return np.unique(np.round(np.linspace(0, n - 1, min(n, most))).astype(int))
 
 
-def plot_panels(data: dict[str, Any], path: Path, boundary: np.ndarray | None = None,
-                max_cols: int = 5, max_rows: int = 4, fig: Figure | None = None) -> Path:
-    """Duty cycle (rows) × control frequency (columns) panels of λ × delay maps (dense grids: an even subset)."""
-    lam, delay, freq, duty, settle, viable = _grid(data)
-    vmax = float(data["config"]["max_settling_s"])
+def draw_panels(freq: np.ndarray, duty: np.ndarray, path: Path, draw, label: str, max_cols: int = 5,
+                max_rows: int = 4, fig: Figure | None = None) -> Path:
+    """Duty cycle (rows) × control frequency (columns) panels (dense grids: an even subset): `draw(ax, c, r)` draws
+    panel (frequency c, duty r) and returns its mesh and title; one colour bar with `label`."""
     cols, rows = spread(freq.size, max_cols), spread(duty.size, max_rows)
     fig = fig if fig is not None else Figure(figsize=(2.6 * cols.size + 1.2, 2.3 * rows.size + 0.6), layout="constrained")
     axes = fig.subplots(rows.size, cols.size, sharex=True, sharey=True, squeeze=False)
@@ -89,16 +88,28 @@ def plot_panels(data: dict[str, Any], path: Path, boundary: np.ndarray | None = 
     for i, r in enumerate(rows):
         for j, c in enumerate(cols):
             ax = axes[i, j]
-            mesh = draw_map(ax, delay, lam, settle[:, :, c, r], viable[:, :, c, r], vmax=vmax,
-                            boundary=None if boundary is None else boundary[:, :, c, r])
-            ax.set_title(f"{freq[c]:.4g} Hz, DC {duty[r]:.0%}: {viable[:, :, c, r].mean():.0%}", fontsize=9)
+            mesh, title = draw(ax, c, r)
+            ax.set_title(title, fontsize=9)
             if i == rows.size - 1:
                 ax.set_xlabel("delay (ms)")
             if j == 0:
                 ax.set_ylabel(r"$\lambda$")
-    fig.colorbar(mesh, ax=axes, label="settling time (s); grey: failed", shrink=0.8)
+    fig.colorbar(mesh, ax=axes, label=label, shrink=0.8)
     write_figure(fig, path, dpi=110)
     return path
+
+
+def plot_panels(data: dict[str, Any], path: Path, boundary: np.ndarray | None = None,
+                max_cols: int = 5, max_rows: int = 4, fig: Figure | None = None) -> Path:
+    """Duty cycle (rows) × control frequency (columns) panels of λ × delay maps (dense grids: an even subset)."""
+    lam, delay, freq, duty, settle, viable = _grid(data)
+    vmax = float(data["config"]["max_settling_s"])
+
+    def draw(ax, c, r):
+        mesh = draw_map(ax, delay, lam, settle[:, :, c, r], viable[:, :, c, r], vmax=vmax,
+                        boundary=None if boundary is None else boundary[:, :, c, r])
+        return mesh, f"{freq[c]:.4g} Hz, DC {duty[r]:.0%}: {viable[:, :, c, r].mean():.0%}"
+    return draw_panels(freq, duty, path, draw, "settling time (s); grey: failed", max_cols, max_rows, fig)
 
 
 PROBABILITY_LEVELS = (0.5, 0.95)  # the contours drawn on P(viable) maps
@@ -125,25 +136,10 @@ def plot_probability_panels(data: dict[str, Any], path: Path, max_cols: int = 5,
                             fig: Figure | None = None) -> Path:
     """Duty (rows) × frequency (columns) panels of P(viable) over λ × delay, from a samples file."""
     lam, delay, freq, duty = (data["axes"][k] for k in ("lam", "delay_s", "freq_hz", "duty"))
-    delay = delay * 1e3
     p = _cells(data, "p_viable")
-    n = len(data["axes"]["sample"])
-    cols, rows = spread(freq.size, max_cols), spread(duty.size, max_rows)
-    fig = fig if fig is not None else Figure(figsize=(2.6 * cols.size + 1.2, 2.3 * rows.size + 0.8), layout="constrained")
-    axes = fig.subplots(rows.size, cols.size, sharex=True, sharey=True, squeeze=False)
-    mesh = None
-    for i, r in enumerate(rows):
-        for j, c in enumerate(cols):
-            ax = axes[i, j]
-            mesh = draw_probability(ax, delay, lam, p[:, :, c, r])
-            ax.set_title(f"{freq[c]:.4g} Hz, DC {duty[r]:.0%}", fontsize=9)
-            if i == rows.size - 1:
-                ax.set_xlabel("delay (ms)")
-            if j == 0:
-                ax.set_ylabel(r"$\lambda$")
-    fig.colorbar(mesh, ax=axes, label=f"P(viable) of {n} drops per cell; contours 0.5 (white), 0.95 (red)", shrink=0.8)
-    write_figure(fig, path, dpi=110)
-    return path
+    draw = lambda ax, c, r: (draw_probability(ax, delay * 1e3, lam, p[:, :, c, r]), f"{freq[c]:.4g} Hz, DC {duty[r]:.0%}")
+    return draw_panels(freq, duty, path, draw, f"P(viable) of {len(data['axes']['sample'])} drops per cell; contours "
+                       "0.5 (white), 0.95 (red)", max_cols, max_rows, fig)
 
 
 def plot_probability_beside(deterministic: dict[str, Any], sampled: dict[str, Any], path: Path, duty_index: int = -1,
