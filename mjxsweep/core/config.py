@@ -184,27 +184,19 @@ class SweepConfig:
     def n_steps(self) -> int:
         return int(round(self.duration_s / self.timestep_s))
 
-    @property
-    def stochastic(self) -> bool:
-        """Whether anything is drawn: an effect of the stochastic loop (jitter, sensor noise, quantisation, command
-        loss) or a model spread."""
-        return any(getattr(self, k) > 0 for k in (*LOOP_EFFECTS, *SPREADS))
+    def any_on(self, keys: tuple[str, ...]) -> bool:
+        """Whether any of these scalar settings is above 0 (an effect or a spread is on)."""
+        return any(getattr(self, k) > 0 for k in keys)
 
-    @property
-    def noisy_loop(self) -> bool:
-        """Whether the loop runs the stochastic controller (core/loop_noise.py): any of LOOP_EFFECTS is on."""
-        return any(getattr(self, k) > 0 for k in LOOP_EFFECTS)
-
-    @property
-    def random(self) -> bool:
-        """Whether two drops of one cell can differ: a random loop effect (RANDOM_EFFECTS; quantisation alone is
-        deterministic) or a model spread."""
-        return any(getattr(self, k) > 0 for k in (*RANDOM_EFFECTS, *SPREADS))
-
-    @property
-    def spreads(self) -> bool:
-        """Whether a model spread is on (each drop draws its own mass, K_total, q_d or damping)."""
-        return any(getattr(self, k) > 0 for k in SPREADS)
+    noisy_loop = property(lambda self: self.any_on(LOOP_EFFECTS),
+                          doc="Whether the loop runs the stochastic controller (core/loop_noise.py).")
+    spreads = property(lambda self: self.any_on(SPREADS),
+                       doc="Whether a model spread is on (each drop draws its own mass, K_total, q_d or damping).")
+    stochastic = property(lambda self: self.noisy_loop or self.spreads,
+                          doc="Whether anything is drawn or quantised: a loop effect or a model spread.")
+    random = property(lambda self: self.spreads or self.any_on(RANDOM_EFFECTS),
+                      doc="Whether two drops of one cell can differ: a random loop effect (quantisation alone is "
+                          "deterministic) or a model spread.")
 
     @property
     def sample(self) -> tuple[int, ...]:

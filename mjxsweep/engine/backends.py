@@ -130,13 +130,12 @@ def keys_of(config: SweepConfig, grid: FlatGrid) -> tuple[np.ndarray, np.ndarray
     return np.asarray(loop), np.asarray(model)
 
 
-def loop_noise(config: SweepConfig, grid: FlatGrid, keys: np.ndarray | None = None) -> LoopNoise:
+def loop_noise(config: SweepConfig, grid: FlatGrid, keys: np.ndarray) -> LoopNoise:
     """The stochastic loop's traced parameters of a flat batch: each row keyed by its own loop key (keys_of)."""
     n = grid.size
     jitter, _ = loop_bounds(config)
     steps = config.delay_jitter_ms * 1e-3 / config.timestep_s
     full = lambda x, t=np.float32: jnp.asarray(np.full(n, x, t))
-    keys = keys_of(config, grid)[0] if keys is None else keys
     return LoopNoise(key=jnp.asarray(keys), jitter_steps=full(steps if config.jitter_dist == "normal" else jitter),
                      jitter_normal=full(config.jitter_dist == "normal", bool), jitter_max=full(jitter, np.int32),
                      noise_rad=full(math.radians(config.sensor_noise_deg)),

@@ -43,13 +43,19 @@ def draw_map(ax, delay_ms: np.ndarray, lam: np.ndarray, settling: np.ndarray, vi
     return mesh
 
 
+def _first(a) -> np.ndarray:
+    """The four core axes of a dataset, at the first value of every leading axis (sample, drop height, K_total,
+    model options)."""
+    a = np.asarray(a)
+    return a[(0,) * (a.ndim - 4)]
+
+
 def _grid(data: dict[str, Any]):
     """The four core axes and the maps; a swept drop height or K_total is shown at its first value."""
     ax = data["axes"]
     m = data["metrics"]
-    first = lambda a: a[(0,) * (a.ndim - 4)]
-    return (ax["lam"], ax["delay_s"] * 1e3, ax["freq_hz"], ax["duty"], first(m["settling_time_s"]),
-            first(m["viable"]).astype(bool))
+    return (ax["lam"], ax["delay_s"] * 1e3, ax["freq_hz"], ax["duty"], _first(m["settling_time_s"]),
+            _first(m["viable"]).astype(bool))
 
 
 def plot_map_at(data: dict[str, Any], path: Path, freq_index: int = -1, duty_index: int = -1,
@@ -115,12 +121,6 @@ def plot_panels(data: dict[str, Any], path: Path, boundary: np.ndarray | None = 
 PROBABILITY_LEVELS = (0.5, 0.95)  # the contours drawn on P(viable) maps
 
 
-def _cells(data: dict[str, Any], name: str) -> np.ndarray:
-    """A per-cell dataset of a samples file (no sample dimension), at the first value of any swept model axis."""
-    a = np.asarray(data["metrics"][name])
-    return a[(0,) * (a.ndim - 4)]
-
-
 def draw_probability(ax, delay_ms: np.ndarray, lam: np.ndarray, p: np.ndarray,
                      levels: tuple[float, ...] = PROBABILITY_LEVELS):
     """One λ × delay map of P(viable) (arrays (lam, delay)), with contours at `levels`."""
@@ -136,7 +136,7 @@ def plot_probability_panels(data: dict[str, Any], path: Path, max_cols: int = 5,
                             fig: Figure | None = None) -> Path:
     """Duty (rows) × frequency (columns) panels of P(viable) over λ × delay, from a samples file."""
     lam, delay, freq, duty = (data["axes"][k] for k in ("lam", "delay_s", "freq_hz", "duty"))
-    p = _cells(data, "p_viable")
+    p = _first(data["metrics"]["p_viable"])
     draw = lambda ax, c, r: (draw_probability(ax, delay * 1e3, lam, p[:, :, c, r]), f"{freq[c]:.4g} Hz, DC {duty[r]:.0%}")
     return draw_panels(freq, duty, path, draw, f"P(viable) of {len(data['axes']['sample'])} drops per cell; contours "
                        "0.5 (white), 0.95 (red)", max_cols, max_rows, fig)
@@ -150,7 +150,7 @@ def plot_probability_beside(deterministic: dict[str, Any], sampled: dict[str, An
     for k in ("lam", "delay_s", "freq_hz", "duty"):
         if not np.allclose(deterministic["axes"][k], sampled["axes"][k]):
             raise ConfigError(f"{k}: the two files' axes differ; give a deterministic and a sampled file of one grid")
-    p = _cells(sampled, "p_viable")
+    p = _first(sampled["metrics"]["p_viable"])
     d = duty_index % duty.size
     cols = spread(freq.size, max_cols)
     fig = Figure(figsize=(2.6 * cols.size + 1.4, 5.0), layout="constrained")

@@ -493,7 +493,8 @@ def format_summary(result: dict[str, Any]) -> str:
         f"columns     {' x '.join(map(str, search.column_shape))} ({', '.join(search.column_dims)}) = {search.n_columns}",
         f"device      {result['device']}, backend {result['backend']}",
         f"work        {s['n_simulations']} simulations ({s['n_configurations']} configurations) in 1 pre-scan + "
-        f"{s['n_rounds']} rounds" + (" (over its three passes)" if search.samples > 1 else "") + "; a grid at step {search.effective_tol:g}{unit} needs {search.grid_equivalent} "
+        f"{s['n_rounds']} rounds" + (" (over its three passes)" if search.samples > 1 else "")
+        + f"; a grid at step {search.effective_tol:g}{unit} needs {search.grid_equivalent} "
         f"({search.grid_equivalent / max(s['n_simulations'], 1):.0f}x more)"
         + (f"; {s['reused_batches']} batches reused" if s["reused_batches"] else ""),
         f"time        compile {s['compile_s']:.2f} s, run {s['run_s']:.2f} s, wall {s['wall_s']:.2f} s",
