@@ -253,3 +253,43 @@ def test_a_sigint_once_the_output_is_locked_stops_the_sweep(tmp_path):
     _, err = proc.communicate(timeout=300)
     assert proc.returncode == 130 and err.strip().count("\n") == 0, err[-2000:]
     assert err.startswith("mjxsweep: stopped by SIGINT") and not out.exists() and "Traceback" not in err
+
+
+RACE = """
+import itertools, os, random, signal, sys, threading, warnings
+from pathlib import Path
+from mjxsweep.cli.signals import Stopped, install_stop_handlers
+from mjxsweep.storage.chunkstore import atomic_write, new_folder
+from mjxsweep.storage.results import write_bytes_atomic
+warnings.simplefilter("default")  # as cli.main has it
+warnings.formatwarning = lambda msg, cat, *a, **k: f"warning: {msg}\\n"
+folder, data, rng, stops = Path(sys.argv[1]), os.urandom(1 << 16), random.Random(0), 0
+fresh = itertools.count()
+for trial in range(int(sys.argv[2])):
+    previous, received = install_stop_handlers()
+    timer = threading.Timer(rng.uniform(0, 0.004), os.kill, (os.getpid(), signal.SIGINT))
+    try:
+        timer.start()  # in the try: a timer of nearly 0 s may fire before start returns
+        while True:
+            write_bytes_atomic(folder / "f.bin", data)
+            atomic_write(folder, "g.bin", data)
+            (folder / "f.bin").read_bytes()
+            new_folder(folder / f"sub{next(fresh)}", "meta.json", data)
+    except Stopped:
+        stops += 1
+    timer.join()
+    for s, handler in previous.items():
+        signal.signal(s, handler)
+print("stops", stops, sorted(p.name for p in folder.iterdir() if not p.name.startswith("sub")))
+"""
+
+
+def test_a_signal_in_the_middle_of_a_write_or_a_read_leaves_no_temporary_file_and_no_warning(tmp_path):
+    """A real SIGINT at 1000 random instants of a loop of the library's writes (HDF5 and figures, chunks, a new
+    partial folder) and a standard-library read, in a child with the CLI's handlers and warning filters: each stops
+    the loop, no `.tmp` file or hidden folder is left, and nothing warns of an unclosed file (a signal between a
+    file's open and its `with` used to, as one more line after "stopped by SIGINT")."""
+    proc = subprocess.run([sys.executable, "-c", RACE, str(tmp_path), "1000"], capture_output=True, text=True,
+                          timeout=300)
+    assert proc.returncode == 0 and proc.stderr == "", proc.stderr[-2000:]
+    assert proc.stdout.strip() == "stops 1000 ['f.bin', 'g.bin']", proc.stdout

@@ -5,6 +5,7 @@ never by importing the library.
 """
 
 import signal
+import warnings
 
 
 class _Received(list):
@@ -32,6 +33,9 @@ def install_stop_handlers(raising: bool = True) -> tuple[dict, list[int]]:
     def stop(signum, _frame):
         received.append(signum)
         if received.armed:
+            # A file object the exception drops between its open and its `with` (a read of the standard library's
+            # own, say) is closed by the collector with a ResourceWarning: noise once the process is stopping.
+            warnings.filterwarnings("ignore", category=ResourceWarning)
             raise Stopped(signum)
 
     previous = {}

@@ -36,7 +36,7 @@ from ..core.config import SweepConfig
 from ..core.grid import FlatGrid, shard_range
 from ..robots import Robot, get_robot
 from .lock import OutputLock, StorageError
-from .results import check_writable, config_digest, now, versions, write_results, write_shard_file
+from .results import check_writable, config_digest, now, replace_with, versions, write_results, write_shard_file
 
 META = "meta.json"
 JOB = "job.json"  # which kind of batch job (identify, boundary search, scaling) made a partial folder
@@ -51,16 +51,9 @@ def partial_dir(out: Path) -> Path:
 
 def atomic_write(folder: Path, name: str, data: bytes) -> Path:
     """Write `data` to folder/name through a temporary file, flushed and renamed; ENOSPC is a StorageError."""
-    tmp = folder / f".{name}.tmp{os.getpid()}"
     try:
-        with open(tmp, "wb") as fh:
-            fh.write(data)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, folder / name)
+        replace_with(folder / name, folder / f".{name}.tmp{os.getpid()}", data)
     except OSError as err:
-        with contextlib.suppress(OSError):
-            tmp.unlink()
         if err.errno == errno.ENOSPC:
             raise StorageError(f"out: No space left on device while writing {folder / name}; the finished chunks "
                                "are kept: free some space and rerun with --resume") from None
@@ -73,9 +66,13 @@ def new_folder(folder: Path, name: str, data: bytes) -> Path:
     place (a kill in between leaves only the hidden folder, never a folder without its description)."""
     fresh = folder.with_name(f".{folder.name}.new{os.getpid()}")
     shutil.rmtree(fresh, ignore_errors=True)
-    fresh.mkdir(parents=True)
-    atomic_write(fresh, name, data)
-    os.rename(fresh, folder)
+    try:
+        fresh.mkdir(parents=True)
+        atomic_write(fresh, name, data)
+        os.rename(fresh, folder)
+    except BaseException:  # a write error or a signal: the hidden folder goes too
+        shutil.rmtree(fresh, ignore_errors=True)
+        raise
     return folder
 
 

@@ -227,20 +227,33 @@ def write_bytes_atomic(path: Path, data, *, field: str = "out", full_disk_hint: 
     """`data` written to a `.tmp` sibling (its folders made), flushed and renamed into place; any write error is one
     StorageError naming `field` (plus `full_disk_hint` for a full disk) and leaves no `.tmp` behind."""
     path = Path(path)
-    tmp = path.with_name(path.name + ".tmp")
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        with open(tmp, "wb") as out:
-            out.write(data)
-            out.flush()
-            os.fsync(out.fileno())
-        os.replace(tmp, path)
+        replace_with(path, path.with_name(path.name + ".tmp"), data)
     except OSError as err:
-        with contextlib.suppress(OSError):  # also when a file stands where the folder should be
-            tmp.unlink()
         hint = full_disk_hint if err.errno == 28 else ""
         raise StorageError(f"{field}: cannot write {path}: {err.strerror}{hint}") from None
     return path
+
+
+def replace_with(path: Path, tmp: Path, data) -> None:
+    """`data` written to `tmp` through a raw descriptor, synced to disk and renamed to `path`. Any exception, a
+    signal's included, removes `tmp` and propagates. A raw descriptor, unlike a file object dropped between `open`
+    and its `with`, leaves nothing behind that warns as unclosed when a signal interrupts the write."""
+    try:
+        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o666)
+        try:
+            view = memoryview(data).cast("B")
+            while view:
+                view = view[os.write(fd, view):]
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(OSError):  # also when a file stands where the folder should be
+            tmp.unlink()
+        raise
 
 
 def make_dir(path: str | Path, field: str) -> Path:
