@@ -270,7 +270,7 @@ for trial in range(int(sys.argv[2])):
     timer = threading.Timer(rng.uniform(0, 0.004), os.kill, (os.getpid(), signal.SIGINT))
     try:
         timer.start()  # in the try: a timer of nearly 0 s may fire before start returns
-        while True:
+        while not received:  # a signal the handler saw but whose Stopped got lost ends the loop too (and fails)
             write_bytes_atomic(folder / "f.bin", data)
             atomic_write(folder, "g.bin", data)
             (folder / "f.bin").read_bytes()
@@ -290,6 +290,6 @@ def test_a_signal_in_the_middle_of_a_write_or_a_read_leaves_no_temporary_file_an
     the loop, no `.tmp` file or hidden folder is left, and nothing warns of an unclosed file (a signal between a
     file's open and its `with` used to, as one more line after "stopped by SIGINT")."""
     proc = subprocess.run([sys.executable, "-c", RACE, str(tmp_path), "1000"], capture_output=True, text=True,
-                          timeout=300)
+                          timeout=300, preexec_fn=_foreground_signals)
     assert proc.returncode == 0 and proc.stderr == "", proc.stderr[-2000:]
     assert proc.stdout.strip() == "stops 1000 ['f.bin', 'g.bin']", proc.stdout
