@@ -54,8 +54,9 @@ def main(argv=None) -> int:
         report["delay_ms"] = delays.tolist()
         report["freq_hz"] = ref["freq_hz"].tolist()
         report["duty"] = ref["duty"].tolist()
+        moved = {label: shifts(ref, s) for label, s in stars.items()}
         for label, s in stars.items():
-            sh = shifts(ref, s)
+            sh = moved[label]
             report[label] = {"samples": s["samples"], "lam_star": s["star"].tolist(), "lo": s["lo"].tolist(),
                              "hi": s["hi"].tolist(), "mean_shift": sh["mean"].tolist(), "max_shift": sh["max"].tolist(),
                              "lost_delays_ms": [[delays[sh["lost"][:, c, d]].tolist() for d in range(ref["duty"].size)]
@@ -69,10 +70,9 @@ def main(argv=None) -> int:
                 cells = "".join(f"{fmt(s['star'][i, c, d]):>6} [{fmt(s['lo'][i, c, d])},{fmt(s['hi'][i, c, d])}]"
                                 if s["samples"] > 1 else f"{fmt(s['star'][i, c, d]):>16}" for i in range(delays.size))
                 print(f"  {label:<13}{cells}")
-            for label, s in stars.items():
+            for label, sh in moved.items():
                 if label == "deterministic":
                     continue
-                sh = shifts(ref, s)
                 print(f"  shift {label:<13} mean {sh['mean'][c, d]:+.3f}, max {sh['max'][c, d]:+.3f}; no λ reaches "
                       f"p at {sh['lost'][:, c, d].sum()} delays the deterministic leg lands")
         plot_lam_star_curves({k: src / f"{v}.h5" for k, v in EFFECTS.items() if (src / f"{v}.h5").is_file()},
@@ -88,14 +88,14 @@ def main(argv=None) -> int:
         report["jitter_levels"] = {k: lam_star_of(v, args.p)["star"].tolist() for k, v in jit.items()}
     det, sampled = src / "paper_deterministic.h5", next(iter(sorted(src.glob("paper_x*.h5"))), None)
     if det.is_file() and sampled is not None:
-        s = read_results(sampled)
+        plain, s = read_results(det), read_results(sampled)
         cfg = s["config"]
-        plot_probability_beside(read_results(det), s, out / "robustness_beside.png",
+        plot_probability_beside(plain, s, out / "robustness_beside.png",
                                 title="the paper grid: deterministic (top) and P(viable) of "
                                       f"{len(s['axes']['sample'])} drops per cell (bottom)\nwith ±{cfg['delay_jitter_ms']:g} ms jitter, "
                                       f"{cfg['sensor_noise_deg']:g}° noise, {cfg['command_loss']:.0%} loss, "
                                       f"{cfg['mass_spread']:.0%} mass and {cfg['k_total_spread']:.0%} K_total spread")
-        report["paper_viable_share"] = {"deterministic": float(read_results(det)["metrics"]["viable"].mean()),
+        report["paper_viable_share"] = {"deterministic": float(plain["metrics"]["viable"].mean()),
                                         "p_viable_mean": float(s["metrics"]["p_viable"].mean()),
                                         "p_viable_ge_0.95": float(reaches(s["metrics"]["p_viable"], 0.95).mean())}
     (out / "shifts.json").write_text(json.dumps(report, indent=1))

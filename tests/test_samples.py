@@ -12,7 +12,7 @@ from mjxsweep.core.config import ConfigError, make_config
 from mjxsweep.core.grid import flat_grid, run_starts, shard_range
 from mjxsweep.core.samples import lam_star_p, reduce_samples, wilson
 from mjxsweep.engine import run, run_to_file
-from mjxsweep.engine.backends import model_scales
+from mjxsweep.engine.backends import keys_of, model_scales
 
 BASE = {"lam": [0.0, 0.6], "delay_ms": [10, 30], "freq_hz": [100], "duty": [1.0], "duration_s": 0.8,
         "final_window_s": 0.1}
@@ -105,15 +105,16 @@ def test_samples_are_the_outermost_dimension_and_bad_values_are_one_line():
 def test_the_spreads_are_truncated_normal_and_leave_the_references_nominal():
     cfg = make_config({**BASE, **SPREAD, "samples": 500, "lam": [0.5], "delay_ms": [10]})
     g = flat_grid(cfg)
-    scales = model_scales(cfg, g)
+    drawn = lambda config, grid: model_scales(config, grid, keys_of(config, grid)[1])
+    scales = drawn(cfg, g)
     for key, sigma in SPREAD.items():
         eps = (scales[key] - 1.0) / sigma
         assert np.abs(eps).max() <= 3.0 + 1e-5 and abs(eps.mean()) < 0.15 and 0.85 < eps.std() < 1.1
     corr = np.corrcoef(np.stack([scales[k] for k in SPREAD]))
     assert np.abs(corr - np.eye(4)).max() < 0.15  # drawn independently
-    nominal = model_scales(cfg, dataclasses.replace(g, sample=np.full(g.size, -1, np.int32)))
+    nominal = drawn(cfg, dataclasses.replace(g, sample=np.full(g.size, -1, np.int32)))
     assert all((v == 1.0).all() for v in nominal.values())
-    off = model_scales(make_config({**BASE, **NOISY}), g)
+    off = drawn(make_config({**BASE, **NOISY}), g)
     assert all((v == 1.0).all() for v in off.values())
 
 

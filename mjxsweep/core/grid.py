@@ -88,10 +88,9 @@ class FlatGrid:
         return int(self.lam.shape[0])
 
     def take(self, rows: np.ndarray) -> FlatGrid:
-        return FlatGrid(**{f.name: getattr(self, f.name)[rows] for f in dataclasses.fields(self)
-                           if f.name not in ("options", "sample")},
-                        options={k: v[rows] for k, v in self.options.items()},
-                        sample=None if self.sample is None else self.sample[rows])
+        pick = lambda v: None if v is None else v[rows]  # an absent sample column stays absent
+        return FlatGrid(**{f.name: pick(getattr(self, f.name)) for f in dataclasses.fields(self) if f.name != "options"},
+                        options={k: v[rows] for k, v in self.options.items()})
 
     def where(self, mask: np.ndarray, other: FlatGrid) -> FlatGrid:
         """Rows of self where `mask`, else of `other` (same length)."""

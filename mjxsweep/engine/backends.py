@@ -142,13 +142,13 @@ def loop_noise(config: SweepConfig, grid: FlatGrid, keys: np.ndarray) -> LoopNoi
                      resolution_rad=full(math.radians(config.encoder_resolution_deg)), loss=full(config.command_loss))
 
 
-def model_scales(config: SweepConfig, grid: FlatGrid, keys: np.ndarray | None = None) -> dict[str, np.ndarray]:
-    """Each row's relative model: key -> (n,) float32 factor 1 + σ·ε (ε: the drop's truncated normal draw); 1 for
-    every spread that is off and for the nominal rows (sample −1, the λ = 1 references)."""
+def model_scales(config: SweepConfig, grid: FlatGrid, keys: np.ndarray) -> dict[str, np.ndarray]:
+    """Each row's relative model from its model key (keys_of): key -> (n,) float32 factor 1 + σ·ε (ε: the drop's
+    truncated normal draw); 1 for every spread that is off and for the nominal rows (sample −1, the λ = 1
+    references)."""
     n = grid.size
     if not config.spreads:
         return {k: np.ones(n, np.float32) for k in SPREADS}
-    keys = keys_of(config, grid)[1] if keys is None else keys
     eps = np.array(_spread_draws(keys))
     eps[grid.sample_index() < 0] = 0.0
     sigma = np.array([getattr(config, k) for k in SPREADS], np.float32)
@@ -161,7 +161,7 @@ def run_params(config: SweepConfig, grid: FlatGrid) -> RunParams:
     loop_keys, model_keys = keys_of(config, grid)
     scales = model_scales(config, grid, model_keys)
     lam = grid.lam.astype(np.float32)
-    k = grid.k_total.astype(np.float32) * scales["k_total_spread"] if config.spreads else grid.k_total.astype(np.float32)
+    k = grid.k_total.astype(np.float32) * scales["k_total_spread"]  # × 1 exactly when no spread is on
     full = lambda x: jnp.asarray(np.full(lam.shape, x, np.float32))
     opt = lambda name: jnp.asarray(grid.option(name), jnp.float32)
     q_ref = np.full(lam.shape, math.radians(config.knee_rest_deg), np.float32)
@@ -180,7 +180,7 @@ def run_params(config: SweepConfig, grid: FlatGrid) -> RunParams:
                              hip_limit=full(config.torque_limit_nm), mass_scale=jnp.asarray(scales["mass_spread"]),
                              damping_scale=jnp.asarray(scales["damping_spread"])),
         noise=loop_noise(config, grid, loop_keys),
-        q_spring=jnp.asarray(q_ref * scales["knee_rest_spread"]) if config.spreads else jnp.asarray(q_ref))
+        q_spring=jnp.asarray(q_ref * scales["knee_rest_spread"]))
 
 
 @functools.partial(jax.jit, static_argnames=("spec",))

@@ -74,6 +74,11 @@ class Search:
         """Drops per simulated value (config.samples); > 1 searches λ*_p, the boundary of P(viable) ≥ p."""
         return self.config.samples
 
+    def drops(self, grid: FlatGrid) -> FlatGrid:
+        """The drops that simulate the values of `grid`: each value's `samples` drops (sample-major), or the grid
+        itself with one sample (no sample column, so the stored batches keep their keys)."""
+        return grid.with_samples(self.samples) if self.samples > 1 else grid
+
     @property
     def axis(self) -> str:
         return ALONG[self.along]
@@ -224,7 +229,7 @@ def _simulate(search: Search, grid: FlatGrid, label: str, *, store: BatchStore |
               stats: dict[str, Any]) -> np.ndarray:
     """Viable drops (n,) of the n values of one batch (each value's `search.samples` drops; a bool with one), from the
     store when it was finished before."""
-    drops = grid.with_samples(search.samples) if search.samples > 1 else grid
+    drops = search.drops(grid)
     stored, reused = run_stored(store, label, search.columns, drops, lambda res: {
         "viable": np.asarray(res.metrics["viable"], bool).reshape(search.samples, grid.size).sum(axis=0)
         if search.samples > 1 else np.asarray(res.metrics["viable"], bool),
@@ -454,8 +459,7 @@ def dry_run(search: Search, *, device: str | None = None, backend: str = "auto")
     robot = get_robot(cfg.robot)
     machine = select(device, backend)
     values = search.prescan_values()
-    pre = prescan_grid(search)
-    pre = pre.with_samples(search.samples) if search.samples > 1 else pre
+    pre = search.drops(prescan_grid(search))
     plan = estimate(cfg, machine, robot=robot, grid=pre)
     n_pre = plan.n_simulations
     per_round = search.n_columns * search.samples * plan.n_runs / max(1, pre.size) + plan.n_references
